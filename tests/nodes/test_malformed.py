@@ -50,5 +50,5 @@ def test_nodes_survive_malformed_messages(ros):
     assert ros.spin_until(lambda: len(monitor.tracker) == n_before + 1)
     assert robot.segments[-1] is good_plan
     assert monitor.inst.n == 12 and planner.plan is not None
-    dropped = sum(s.persmon_dropped["dropped"] for s in monitor.subs)
-    assert dropped >= len(BAD)
+    counts = monitor.subs[0].persmon_guard.summary()
+    assert counts["refused"] >= len(BAD) and counts["errors"] == 0, counts

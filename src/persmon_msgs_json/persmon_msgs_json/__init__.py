@@ -1,11 +1,13 @@
 """persmon's JSON message schemas (carried in std_msgs/msg/String)."""
 
 from .schemas import (
+                      DEFAULT_LIMITS,
                       MESSAGES,
                       SCHEMA_VERSION,
                       Detection,
                       Instance,
                       LatencyReport,
+                      Limits,
                       Message,
                       MessageError,
                       Plan,
@@ -15,8 +17,11 @@ from .schemas import (
                       Token,
                       VertexLatency,
                       Visit,
+                      check_tree,
+                      loads,
                       parse_any,
 )
 
-__all__ = ["MESSAGES", "SCHEMA_VERSION", "Detection", "Instance", "LatencyReport", "Message", "MessageError",
-           "Plan", "RobotChain", "RobotWalk", "Status", "Token", "VertexLatency", "Visit", "parse_any"]
+__all__ = ["DEFAULT_LIMITS", "MESSAGES", "SCHEMA_VERSION", "Detection", "Instance", "LatencyReport", "Limits",
+           "Message", "MessageError", "Plan", "RobotChain", "RobotWalk", "Status", "Token", "VertexLatency", "Visit",
+           "check_tree", "loads", "parse_any"]

@@ -2,7 +2,11 @@
 
 Every message is a JSON object with ``"type"`` (the class' ``TYPE``) and ``"schema_version"``.
 ``from_json`` accepts a string or a parsed dict and raises :class:`MessageError` (a ValueError)
-whose text starts with the field path.  This module imports nothing from ROS.
+whose text starts with the field path, and nothing else, whatever the input: text that is not
+JSON, numbers too long for Python's int conversion, nesting deep enough to exhaust the recursion
+limit, NaN/Infinity (not JSON, though Python's decoder accepts them), integers beyond 64 bits,
+duplicated keys, and valid but absurd documents larger than the :class:`Limits` all become a
+MessageError before any other work is done.  This module imports nothing from ROS.
 """
 
 from __future__ import annotations
@@ -19,6 +23,102 @@ class MessageError(ValueError):
     """A message document is malformed; the text names the field and the problem."""
 
 
+@dataclass(frozen=True)
+class Limits:
+    """Size limits checked before any work on a received document (node parameters of the same names).
+
+    ``max_message_bytes``: the UTF-8 length of the JSON text; ``max_depth``: nesting of objects and
+    lists; ``max_vertices`` / ``max_edges``: of an instance document (its metric closure costs
+    O(n^2) memory); ``max_robots``: entries of a plan; ``max_walk_length``: vertices of one robot's
+    walk (also bounds a chain's vertices with ``max_vertices``).  The defaults are two orders of
+    magnitude above the largest instance benchmarked (200 vertices, 20 robots).
+    """
+
+    max_message_bytes: int = 16 * 2**20
+    max_depth: int = 32
+    max_vertices: int = 2000
+    max_edges: int = 100_000
+    max_robots: int = 1000
+    max_walk_length: int = 100_000
+
+
+DEFAULT_LIMITS = Limits()
+_INT_BOUND = 2**63
+
+
+class _DupDict(dict):
+    """A parsed JSON object that had a key twice (``dup``: the first such key); refused by check_tree."""
+
+    dup: str = ""
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    d = dict(pairs)
+    if len(d) != len(pairs):
+        seen: set[str] = set()
+        dd = _DupDict(d)
+        dd.dup = next(k for k, _ in pairs if k in seen or seen.add(k))  # type: ignore[func-returns-value]
+        return dd
+    return d
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def check_tree(doc: Any, limits: Limits = DEFAULT_LIMITS) -> None:
+    """Refuse what JSON cannot carry or what would hurt later: nesting deeper than ``max_depth``,
+    NaN and Infinity, integers of more than 64 bits, duplicated keys.  Iterative (no recursion);
+    raises MessageError naming the path (``robots[0].holds[2]: ...``)."""
+    stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
+    while stack:
+        v, path, depth = stack.pop()
+        if isinstance(v, dict):
+            if depth >= limits.max_depth:
+                raise MessageError(f"{path or '<document>'}: nested deeper than max_depth={limits.max_depth}")
+            if isinstance(v, _DupDict):
+                raise MessageError(f"{_join(path, v.dup)}: duplicated key")
+            for k, x in v.items():
+                if not isinstance(k, str):
+                    raise MessageError(f"{path or '<document>'}: object keys must be strings, got {k!r}")
+                if isinstance(x, (dict, list, float, int)):
+                    stack.append((x, _join(path, k), depth + 1))
+        elif isinstance(v, (list, tuple)):
+            if depth >= limits.max_depth:
+                raise MessageError(f"{path or '<document>'}: nested deeper than max_depth={limits.max_depth}")
+            for i, x in enumerate(v):
+                if isinstance(x, (dict, list, tuple, float, int)):
+                    stack.append((x, f"{path}[{i}]", depth + 1))
+        elif isinstance(v, float):
+            if not math.isfinite(v):
+                raise MessageError(f"{path or '<document>'}: {v!r} is not a JSON number")
+        elif isinstance(v, int) and not isinstance(v, bool) and not -_INT_BOUND <= v < _INT_BOUND:
+            raise MessageError(f"{path or '<document>'}: integer out of range (more than 64 bits)")
+
+
+def loads(doc: str | bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
+    """Parse JSON text for a message: every failure is a MessageError, checked in the order of their
+    cost (size, then decoding, then check_tree)."""
+    if isinstance(doc, str):
+        size = len(doc) if len(doc) * 4 <= limits.max_message_bytes else len(doc.encode("utf-8", "surrogatepass"))
+    elif isinstance(doc, (bytes, bytearray)):
+        size = len(doc)
+    else:
+        raise MessageError(f"<document>: expected JSON text, got {type(doc).__name__}")
+    if size > limits.max_message_bytes:
+        raise MessageError(f"<document>: {size} bytes, more than max_message_bytes={limits.max_message_bytes}")
+    try:
+        d = json.loads(doc, object_pairs_hook=_pairs)
+    except json.JSONDecodeError as exc:
+        raise MessageError(f"<document>: not valid JSON ({exc.msg} at char {exc.pos})") from None
+    except RecursionError:
+        raise MessageError(f"<document>: nested deeper than max_depth={limits.max_depth}") from None
+    except ValueError as exc:  # e.g. an integer of more than sys.get_int_max_str_digits() digits, bad UTF-8
+        raise MessageError(f"<document>: not valid JSON ({str(exc)[:120]})") from None
+    check_tree(d, limits)
+    return d
+
+
 # ----------------------------------------------------------------------------- field checks
 def _req(d: dict[str, Any], key: str, where: str) -> Any:
     if key not in d:
@@ -28,17 +128,29 @@ def _req(d: dict[str, Any], key: str, where: str) -> Any:
 
 def _num(v: Any, path: str, *, minimum: float | None = None, allow_inf: bool = False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise MessageError(f"{path}: expected a number, got {v!r}")
+        raise MessageError(f"{path}: expected a number, got {_short(v)}")
+    try:
+        v = float(v)
+    except OverflowError:
+        raise MessageError(f"{path}: expected a finite number, got an integer of {v.bit_length()} bits") from None
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
         raise MessageError(f"{path}: expected a finite number, got {v!r}")
     if minimum is not None and v < minimum:
         raise MessageError(f"{path}: must be >= {minimum}, got {v!r}")
-    return float(v)
+    return v
+
+
+def _short(v: Any) -> str:
+    """repr for an error message, cut short (a hostile value may be megabytes long)."""
+    r = repr(v) if not isinstance(v, int) or v.bit_length() < 200 else f"an integer of {v.bit_length()} bits"
+    return r if len(r) <= 80 else r[:77] + "..."
 
 
 def _int(v: Any, path: str, *, minimum: int | None = None) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
-        raise MessageError(f"{path}: expected an integer, got {v!r}")
+        raise MessageError(f"{path}: expected an integer, got {_short(v)}")
+    if not -_INT_BOUND <= v < _INT_BOUND:
+        raise MessageError(f"{path}: integer out of range (more than 64 bits)")
     if minimum is not None and v < minimum:
         raise MessageError(f"{path}: must be >= {minimum}, got {v!r}")
     return v
@@ -46,7 +158,15 @@ def _int(v: Any, path: str, *, minimum: int | None = None) -> int:
 
 def _vid(v: Any, path: str) -> Any:
     if isinstance(v, bool) or not isinstance(v, (int, str)):
-        raise MessageError(f"{path}: expected a vertex id (integer or string), got {v!r}")
+        raise MessageError(f"{path}: expected a vertex id (integer or string), got {_short(v)}")
+    if isinstance(v, int) and not -_INT_BOUND <= v < _INT_BOUND:
+        raise MessageError(f"{path}: integer out of range (more than 64 bits)")
+    return v
+
+
+def _str(v: Any, path: str) -> str:
+    if not isinstance(v, str):
+        raise MessageError(f"{path}: expected a string, got {_short(v)}")
     return v
 
 
@@ -84,24 +204,33 @@ class Message:
         return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False)
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Message:  # pragma: no cover - overridden
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Message:  # pragma: no cover
         raise NotImplementedError
 
     @classmethod
-    def from_json(cls, doc: str | bytes | dict[str, Any]):
-        if isinstance(doc, (str, bytes)):
-            try:
-                doc = json.loads(doc)
-            except json.JSONDecodeError as exc:
-                raise MessageError(f"<document>: not valid JSON ({exc.msg} at char {exc.pos})") from None
+    def from_json(cls, doc: str | bytes | dict[str, Any], limits: Limits | None = None):
+        """Parse and validate; raises MessageError naming the field, and nothing else."""
+        limits = limits or DEFAULT_LIMITS
+        if isinstance(doc, (str, bytes, bytearray)):
+            doc = loads(doc, limits)
+        else:
+            check_tree(doc, limits)
+        return cls.from_doc(doc, limits)
+
+    @classmethod
+    def from_doc(cls, doc: Any, limits: Limits = DEFAULT_LIMITS):
+        """``from_json`` of a document that already passed :func:`loads` (or :func:`check_tree`)."""
         d = _dict(doc, "<document>")
         t = d.get("type", cls.TYPE)
         if t != cls.TYPE:
-            raise MessageError(f"type: expected {cls.TYPE!r}, got {t!r}")
+            raise MessageError(f"type: expected {cls.TYPE!r}, got {_short(t)}")
         ver = d.get("schema_version")
         if ver != SCHEMA_VERSION:
-            raise MessageError(f"schema_version: expected {SCHEMA_VERSION}, got {ver!r}")
-        return cls.parse(d)
+            raise MessageError(f"schema_version: expected {SCHEMA_VERSION}, got {_short(ver)}")
+        try:
+            return cls.parse(d, limits)
+        except RecursionError:  # cannot happen after check_tree; kept so that nothing but MessageError leaves
+            raise MessageError("<document>: nested too deeply") from None
 
 
 # ----------------------------------------------------------------------------- messages
@@ -117,10 +246,14 @@ class Instance(Message):
     document: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Instance:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Instance:
         doc = _dict(_req(d, "document", ""), "document")
-        _list(_req(doc, "vertices", "document."), "document.vertices", nonempty=True)
-        _list(_req(doc, "edges", "document."), "document.edges")
+        vs = _list(_req(doc, "vertices", "document."), "document.vertices", nonempty=True)
+        es = _list(_req(doc, "edges", "document."), "document.edges")
+        if len(vs) > limits.max_vertices:
+            raise MessageError(f"document.vertices: {len(vs)} vertices, more than max_vertices={limits.max_vertices}")
+        if len(es) > limits.max_edges:
+            raise MessageError(f"document.edges: {len(es)} edges, more than max_edges={limits.max_edges}")
         return cls(document=doc)
 
 
@@ -171,11 +304,13 @@ class Plan(Message):
         return next((r for r in self.robots if r.robot == rid), None)
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Plan:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Plan:
         kind = _req(d, "kind", "")
         if kind not in ("walks", "markov"):
-            raise MessageError(f"kind: expected 'walks' or 'markov', got {kind!r}")
+            raise MessageError(f"kind: expected 'walks' or 'markov', got {_short(kind)}")
         robots_raw = _list(_req(d, "robots", ""), "robots")
+        if len(robots_raw) > limits.max_robots:
+            raise MessageError(f"robots: {len(robots_raw)} robots, more than max_robots={limits.max_robots}")
         robots: list[RobotWalk | RobotChain] = []
         seen: set[int] = set()
         for k, r in enumerate(robots_raw):
@@ -187,6 +322,9 @@ class Plan(Message):
             seen.add(rid)
             if kind == "walks":
                 walk = _list(_req(r, "walk", p + "."), f"{p}.walk", nonempty=True)
+                if len(walk) > limits.max_walk_length:
+                    raise MessageError(f"{p}.walk: {len(walk)} entries, more than max_walk_length="
+                                       f"{limits.max_walk_length}")
                 walk = [_vid(v, f"{p}.walk[{i}]") for i, v in enumerate(walk)]
                 holds = _list(r.get("holds", [0.0] * len(walk)), f"{p}.holds")
                 if len(holds) != len(walk):
@@ -197,6 +335,9 @@ class Plan(Message):
                 robots.append(RobotWalk(rid, walk, holds, phase))
             else:
                 verts = _list(_req(r, "vertices", p + "."), f"{p}.vertices", nonempty=True)
+                if len(verts) > limits.max_vertices:
+                    raise MessageError(f"{p}.vertices: {len(verts)} vertices, more than max_vertices="
+                                       f"{limits.max_vertices}")
                 verts = [_vid(v, f"{p}.vertices[{i}]") for i, v in enumerate(verts)]
                 mat = _list(_req(r, "matrix", p + "."), f"{p}.matrix")
                 if len(mat) != len(verts):
@@ -215,7 +356,7 @@ class Plan(Message):
             kind=kind, robots=robots,
             plan_id=_int(d.get("plan_id", 0), "plan_id", minimum=0),
             start_time=_num(d.get("start_time", 0.0), "start_time", minimum=0.0),
-            instance_name=str(d.get("instance_name", "")),
+            instance_name=_str(d.get("instance_name", ""), "instance_name"),
             info=_dict(d.get("info", {}), "info"),
         )
 
@@ -232,7 +373,7 @@ class Visit(Message):
     plan_id: int = 0
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Visit:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Visit:
         arrive = _num(_req(d, "arrive", ""), "arrive", minimum=0.0)
         depart = _num(_req(d, "depart", ""), "depart", minimum=0.0)
         if depart < arrive:
@@ -271,7 +412,7 @@ class LatencyReport(Message):
                 "violations": self.violations}
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> LatencyReport:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> LatencyReport:
         vs = []
         for k, v in enumerate(_list(_req(d, "vertices", ""), "vertices")):
             p = f"vertices[{k}]"
@@ -307,10 +448,10 @@ class Detection(Message):
     data: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Detection:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Detection:
         kind = _req(d, "kind", "")
         if kind not in ("summary", "event", "attack"):
-            raise MessageError(f"kind: expected 'summary', 'event' or 'attack', got {kind!r}")
+            raise MessageError(f"kind: expected 'summary', 'event' or 'attack', got {_short(kind)}")
         return cls(kind=kind, time=_num(_req(d, "time", ""), "time", minimum=0.0),
                    data=_dict(d.get("data", {}), "data"))
 
@@ -334,10 +475,10 @@ class Token(Message):
     OPS: ClassVar[tuple[str, ...]] = ("token", "propose", "accept", "reject", "commit", "state", "abort")
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Token:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Token:
         op = _req(d, "op", "")
         if op not in cls.OPS:
-            raise MessageError(f"op: expected one of {list(cls.OPS)}, got {op!r}")
+            raise MessageError(f"op: expected one of {list(cls.OPS)}, got {_short(op)}")
         return cls(op=op, sender=_int(_req(d, "sender", ""), "sender", minimum=0),
                    receiver=_int(d.get("receiver", -1), "receiver", minimum=-1),
                    seq=_int(d.get("seq", 0), "seq", minimum=0), round=_int(d.get("round", 0), "round", minimum=0),
@@ -354,10 +495,10 @@ class Status(Message):
     data: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def parse(cls, d: dict[str, Any]) -> Status:
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Status:
         ev = _req(d, "event", "")
         if not isinstance(ev, str) or not ev:
-            raise MessageError(f"event: expected a non-empty string, got {ev!r}")
+            raise MessageError(f"event: expected a non-empty string, got {_short(ev)}")
         return cls(event=ev, time=_num(_req(d, "time", ""), "time", minimum=0.0),
                    data=_dict(d.get("data", {}), "data"))
 
@@ -367,10 +508,15 @@ MESSAGES: dict[str, type[Message]] = {
 }
 
 
-def parse_any(doc: str | dict[str, Any]) -> Message:
-    """Parse a message of any known type from its ``type`` tag."""
-    d = json.loads(doc) if isinstance(doc, str) else doc
-    if not isinstance(d, dict) or d.get("type") not in MESSAGES:
-        got = d.get("type") if isinstance(d, dict) else d
-        raise MessageError(f"type: expected one of {sorted(MESSAGES)}, got {got!r}")
-    return MESSAGES[d["type"]].from_json(d)
+def parse_any(doc: str | bytes | dict[str, Any], limits: Limits | None = None) -> Message:
+    """Parse a message of any known type from its ``type`` tag (MessageError on anything else)."""
+    limits = limits or DEFAULT_LIMITS
+    if isinstance(doc, (str, bytes, bytearray)):
+        d = loads(doc, limits)
+    else:
+        check_tree(doc, limits)
+        d = doc
+    t = d.get("type") if isinstance(d, dict) else None
+    if not isinstance(t, str) or t not in MESSAGES:
+        raise MessageError(f"type: expected one of {sorted(MESSAGES)}, got {_short(t if isinstance(d, dict) else d)}")
+    return MESSAGES[t].from_doc(d, limits)

@@ -18,12 +18,12 @@ from std_msgs.msg import String
 
 from persmon_msgs_json import Detection, Status, Visit, topics
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
+from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.game.attacker import decide
 from persmon_planner.game.estimation import counts_from_visits
 from persmon_planner.game.spec import GameSpec
 from persmon_planner.instance import instance_from_dict
-from persmon_planner.nodes.common import now_s, spin_node, subscribe_json, use_sim_time
+from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class AttackerNode(Node):
@@ -90,9 +90,9 @@ class AttackerNode(Node):
                 "expected_payoff": d.expected_payoff, "variance": d.variance}
         if d.renege:
             self.get_logger().info(f"attacker {self.attacker_id}: reneges (best score {d.score:.4g})")
-            self.det_pub.publish(wrap(Detection(kind="attack", time=now, data={**info, "outcome": "renege",
+            publish_json(self, self.det_pub, Detection(kind="attack", time=now, data={**info, "outcome": "renege",
                                                                               "attacker_payoff": 0.0,
-                                                                              "defender_payoff": 0.0})))
+                                                                              "defender_payoff": 0.0}))
             return
         j, i = self.inst.ids[d.vertex_j], self.inst.ids[d.when_i]
         self.get_logger().info(f"attacker {self.attacker_id}: attack-when({j}, {i}), expected {d.expected_payoff:.4g}")
@@ -108,7 +108,7 @@ class AttackerNode(Node):
                 "when": self.inst.ids[d.when_i], "start": t_start, "L": self.L, "phi": float(self.spec.phi[d.vertex_j]),
                 "psi": self.psi, "rho": self.rho, "expected_payoff": d.expected_payoff, "model": self.model,
                 "T": self.T, "Lambda": self.Lambda}
-        self.status_pub.publish(wrap(Status(event="attack", time=t_start, data=data)))
+        publish_json(self, self.status_pub, Status(event="attack", time=t_start, data=data))
 
 
 def main(args: list[str] | None = None) -> int:

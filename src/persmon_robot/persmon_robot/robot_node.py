@@ -17,9 +17,9 @@ from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import Plan, Status, Token, Visit, topics
-from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
+from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
-from persmon_planner.nodes.common import now_s, spin_node, subscribe_json, use_sim_time
+from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
@@ -145,7 +145,7 @@ class RobotNode(Node):
 
     def send_tokens(self, msgs: list[Token]) -> None:
         for m in msgs:
-            self.token_pub.publish(wrap(m))
+            publish_json(self, self.token_pub, m)
 
     def on_token(self, msg: Token) -> None:
         if self.agent is not None and msg.sender != self.robot_id and not self.silent():
@@ -252,7 +252,7 @@ class RobotNode(Node):
                 pol = self.agent.policy
                 data["agent"] = {"v": int(self.agent.versions[self.robot_id]), "vertices": list(pol.vertices),
                                  "matrix": pol.matrix.tolist()}
-            self.status_pub.publish(wrap(Status(event="alive", time=t, data=data)))
+            publish_json(self, self.status_pub, Status(event="alive", time=t, data=data))
         if t <= self.t_done or not self.segments:
             return
         for k, (s, motion, pid) in enumerate(self.segments):
@@ -262,8 +262,8 @@ class RobotNode(Node):
                 continue
             b = motion.visits(lo, hi)
             for v, a, d in zip(b.vertex, b.arrive, b.depart):
-                self.outbox.append(wrap(Visit(robot=self.robot_id, vertex=self.inst.ids[int(v)],
-                                              arrive=float(a), depart=float(d), plan_id=pid)))
+                self.outbox.append(wrap_for(self, topics.VISITS, Visit(
+                    robot=self.robot_id, vertex=self.inst.ids[int(v)], arrive=float(a), depart=float(d), plan_id=pid)))
                 self.last_vertex, self.last_depart = int(v), float(d)
         self.t_done = t
         self.flush()

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import time
+import traceback
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -11,7 +13,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
-from persmon_msgs_json import Message, MessageError
+from persmon_msgs_json import Message, MessageError, loads
+from persmon_msgs_json.auth import AuthError, TeamAuth, load_key
+
+from ..instance import InstanceError
 
 M = TypeVar("M", bound=Message)
 
@@ -26,28 +31,134 @@ def now_s(node: Node) -> float:
     return node.get_clock().now().nanoseconds * 1e-9
 
 
-def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos) -> object:
-    """Subscribe to JSON messages of type ``cls``; malformed ones are logged and dropped.
+class InputGuard:
+    """A node's defences for what it receives and its signature on what it publishes.
 
-    The callback's own exceptions are logged too, so one bad message never stops the node.
+    Parameters (declared by the first :func:`subscribe_json` / :func:`wrap_for` of a node):
+    the size limits of ``persmon_msgs_json.Limits`` (``max_message_bytes``, ``max_depth``,
+    ``max_vertices``, ``max_edges``, ``max_robots``, ``max_walk_length``) and ``team_key_file``
+    ('' = no authentication; else every message published is signed and every message received
+    must be, see ``persmon_msgs_json.auth``).
+
+    ``counts``: per topic, messages ``accepted``, ``refused`` (malformed, too large, or rejected by
+    the handler with a MessageError/InstanceError naming the field) and ``errors`` (any other
+    exception: a bug, logged with its traceback; tests require none); ``auth``: the TeamAuth
+    counts (unsigned, forged, replayed).
     """
-    counter = {"dropped": 0}
+
+    def __init__(self, node: Node) -> None:
+        from persmon_msgs_json import DEFAULT_LIMITS, Limits
+
+        def p(name: str, default: Any) -> Any:
+            if not node.has_parameter(name):
+                node.declare_parameter(name, default)
+            return node.get_parameter(name).value
+
+        self.node = node
+        self.limits = Limits(**{f: int(p(f, getattr(DEFAULT_LIMITS, f))) for f in Limits.__dataclass_fields__})
+        key_file = str(p("team_key_file", ""))
+        self.auth: TeamAuth | None = None
+        if key_file:
+            self.auth = TeamAuth(load_key(key_file), sender=node.get_fully_qualified_name())
+            node.get_logger().info("messages are signed and verified with the team key "
+                                   f"(HMAC-SHA256, {key_file})")
+        self.counts: dict[str, dict[str, int]] = {}
+
+    def count(self, topic: str, what: str) -> None:
+        c = self.counts.setdefault(topic, {"accepted": 0, "refused": 0, "errors": 0})
+        c[what] += 1
+
+    def summary(self) -> dict[str, Any]:
+        """Counts for reports: per topic, totals, and the authentication counts."""
+        tot = {k: sum(c[k] for c in self.counts.values()) for k in ("accepted", "refused", "errors")}
+        return {"topics": {t: dict(c) for t, c in self.counts.items()}, **tot,
+                "auth": dict(self.auth.counts) if self.auth is not None else None}
+
+    def receive(self, cls: type[M], topic: str, data: Any) -> M:
+        """Limits, decoding, authentication, schema: raises MessageError (AuthError) and nothing else."""
+        doc = loads(data, self.limits)
+        if self.auth is not None:
+            self.auth.verify(doc, topic)
+        return cls.from_doc(doc, self.limits)
+
+    def wrap(self, topic: str, msg: Message) -> String:
+        text = msg.to_json()
+        return String(data=self.auth.sign_json(text, topic) if self.auth is not None else text)
+
+
+def guard(node: Node) -> InputGuard:
+    """The node's InputGuard, created on first use."""
+    g = getattr(node, "_persmon_guard", None)
+    if g is None:
+        g = InputGuard(node)
+        node._persmon_guard = g  # type: ignore[attr-defined]
+    return g
+
+
+def wrap_for(node: Node, topic: str, msg: Message) -> String:
+    """``msg`` as a std_msgs/String for ``topic``, signed when the node has a team key."""
+    return guard(node).wrap(topic, msg)
+
+
+def publish_json(node: Node, pub, msg: Message) -> None:
+    """Publish ``msg`` on ``pub`` (signed when the node has a team key)."""
+    pub.publish(guard(node).wrap(pub.topic_name, msg))
+
+
+def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos) -> object:
+    """Subscribe to JSON messages of type ``cls``; whatever arrives, the node survives.
+
+    A message that fails the size limits, decoding, authentication or the schema, or that the
+    callback rejects with a MessageError or InstanceError (which name the field), is counted and
+    logged as a warning in one line (throttled to one line a second per topic under a flood, the
+    counts in it).  Any other exception from the callback is a bug: counted under ``errors`` and
+    logged at error level with its traceback, and the message is dropped.  A callback that
+    rejects a message must do so before changing any state.
+    """
+    g = guard(node)
+    log = node.get_logger()
+    last_log = {"t": -1e18, "quiet": 0}
+
+    def warn(text: str) -> None:
+        now = time.monotonic()
+        if now - last_log["t"] >= 1.0:
+            more = f" (and {last_log['quiet']} more since the last line)" if last_log["quiet"] else ""
+            log.warning(text + more)
+            last_log.update(t=now, quiet=0)
+        else:
+            last_log["quiet"] += 1
 
     def _cb(msg: String) -> None:
         try:
-            parsed = cls.from_json(msg.data)
+            parsed = g.receive(cls, topic, msg.data)
+        except AuthError as exc:
+            g.count(topic, "refused")
+            warn(f"dropped {exc.kind} {cls.TYPE} message on {topic}: {exc} (auth counts {g.auth.counts})")
+            return
         except MessageError as exc:
-            counter["dropped"] += 1
-            node.get_logger().warning(f"dropped malformed {cls.TYPE} message on {topic}: {exc}")
+            g.count(topic, "refused")
+            warn(f"dropped malformed {cls.TYPE} message on {topic}: {exc}")
+            return
+        except Exception as exc:  # noqa: BLE001 - the parser raises only MessageError; anything else is a bug
+            g.count(topic, "errors")
+            log.error(f"dropped {cls.TYPE} message on {topic}: parser bug {type(exc).__name__}: "
+                      f"{str(exc)[:200]}\n{traceback.format_exc()}")
             return
         try:
             callback(parsed)
-        except Exception as exc:  # noqa: BLE001 - a node must survive any bad input
-            counter["dropped"] += 1
-            node.get_logger().error(f"dropped {cls.TYPE} message on {topic}: {type(exc).__name__}: {exc}")
+        except (MessageError, InstanceError) as exc:
+            g.count(topic, "refused")
+            warn(f"dropped {cls.TYPE} message on {topic}: {str(exc)[:300]}")
+            return
+        except Exception as exc:  # noqa: BLE001 - a node must survive any input; but this is a bug
+            g.count(topic, "errors")
+            log.error(f"dropped {cls.TYPE} message on {topic}: {type(exc).__name__}: {str(exc)[:200]}\n"
+                      f"{traceback.format_exc()}")
+            return
+        g.count(topic, "accepted")
 
     sub = node.create_subscription(String, topic, _cb, qos)
-    sub.persmon_dropped = counter  # type: ignore[attr-defined]
+    sub.persmon_guard = g  # type: ignore[attr-defined]
     return sub
 
 

@@ -19,13 +19,13 @@ from std_msgs.msg import String
 
 from persmon_msgs_json import Detection, LatencyReport, Plan, Status, Token, VertexLatency, Visit, topics
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
+from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..detections import EventBook
 from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, RobotWatch, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
-from .common import now_s, spin_node, subscribe_json, use_sim_time
+from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 def _num(x: float) -> float | None:
@@ -305,7 +305,7 @@ class MonitorNode(Node):
                        defender_payoff=a["rho"] if captured else -a["phi"])
             self.attack_results.append(res)
             self.get_logger().info(f"attack on {a['vertex']} at t={a['start']:g}: {out.status}")
-            self.det_pub.publish(wrap(Detection(kind="attack", time=now, data=res)))
+            publish_json(self, self.det_pub, Detection(kind="attack", time=now, data=res))
 
     # ------------------------------------------------------------------ losing a robot
     def watch_plan(self, plan: Plan) -> None:
@@ -323,7 +323,7 @@ class MonitorNode(Node):
 
     def emit(self, event: str, now: float, **data: Any) -> None:
         self.status_log.append({"event": event, "time": now, **data})
-        self.status_pub.publish(wrap(Status(event=event, time=now, data=data)))
+        publish_json(self, self.status_pub, Status(event=event, time=now, data=data))
 
     def request_replan(self, now: float, reason: str) -> None:
         robots = sorted((set(self.watch.limits) | self.watch.alive) - set(self.watch.lost))
@@ -399,10 +399,10 @@ class MonitorNode(Node):
             self.last_report = now
             rep = self.report(now)
             if rep is not None:
-                self.lat_pub.publish(wrap(rep))
+                publish_json(self, self.lat_pub, rep)
                 det = self.detections(now)
                 if det is not None:
-                    self.det_pub.publish(wrap(det))
+                    publish_json(self, self.det_pub, det)
                 if self.output_dir:
                     self.write_outputs(now, rep)
 

@@ -13,11 +13,11 @@ from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import Plan, Status, topics
-from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
+from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..instance import InstanceError, instance_to_dict, load_instance
 from ..scenario import default_instance_path
-from .common import now_s, spin_node, subscribe_json, use_sim_time
+from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class PlannerNode(Node):
@@ -56,7 +56,7 @@ class PlannerNode(Node):
             self.get_logger().error(f"invalid instance {self.instance_path!r}: {exc}; publishing nothing")
             self.inst = None
             return
-        self.inst_pub.publish(wrap(InstanceMsg(document=instance_to_dict(self.inst))))
+        publish_json(self, self.inst_pub, InstanceMsg(document=instance_to_dict(self.inst)))
         self.publish_plan(self.make_plan(list(range(self.robots)) if self.robots else None))
 
     def make_plan(self, robot_ids: list[int] | None, start_time: float = 0.0) -> Plan | None:
@@ -101,7 +101,7 @@ class PlannerNode(Node):
             return
         self.plan = plan
         self.agreed = {}
-        self.plan_pub.publish(wrap(plan))
+        publish_json(self, self.plan_pub, plan)
         self.get_logger().info(f"published plan {plan.plan_id} ({plan.kind}, {len(plan.robots)} robots, "
                                f"start {plan.start_time:g})")
         self.plan_id += 1
