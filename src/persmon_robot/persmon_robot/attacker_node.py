@@ -62,8 +62,10 @@ class AttackerNode(Node):
         self.timer = self.create_timer(0.02, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def on_instance(self, msg: InstanceMsg) -> None:
-        self.inst = instance_from_dict(msg.document)
-        self.spec = GameSpec.from_instance(self.inst, L=self.L, psi=self.psi, rho=self.rho)
+        inst = instance_from_dict(msg.document)
+        inst.require_connected()
+        self.spec = GameSpec.from_instance(inst, L=self.L, psi=self.psi, rho=self.rho)
+        self.inst = inst
 
     def on_visit(self, v: Visit) -> None:
         if v.robot != self.robot or self.inst is None:

@@ -16,13 +16,22 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import Plan, Status, Token, Visit, topics
+from persmon_msgs_json import MessageError, Plan, Status, Token, Visit, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
+from .token_ring import check_payload
+
+
+def _param(val: Any, path: str, *, positive: bool) -> float:
+    """An estimate from a ``params`` status: a finite number >= 0 (> 0 with ``positive``)."""
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val) or val < 0 \
+            or (positive and val == 0):
+        raise MessageError(f"{path}: expected a finite number {'>' if positive else '>='} 0, got {str(val)[:40]}")
+    return float(val)
 
 
 class RobotNode(Node):
@@ -79,7 +88,9 @@ class RobotNode(Node):
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def on_instance(self, msg: InstanceMsg) -> None:
-        self.inst = self.base_inst = instance_from_dict(msg.document)
+        inst = instance_from_dict(msg.document)
+        inst.require_connected()  # InstanceError (logged and dropped) before any state changes
+        self.inst = self.base_inst = inst
         self.duration_scale = None
         if self.pending_plan is not None:
             plan, self.pending_plan = self.pending_plan, None
@@ -149,6 +160,7 @@ class RobotNode(Node):
 
     def on_token(self, msg: Token) -> None:
         if self.agent is not None and msg.sender != self.robot_id and not self.silent():
+            check_payload(msg.op, msg.payload, self.inst.n)  # MessageError before the agent sees it
             self.send_tokens(self.agent.on_message(msg, now_s(self)))
 
     def on_status(self, st: Status) -> None:
@@ -163,9 +175,12 @@ class RobotNode(Node):
             scale = np.ones(base.n) if self.duration_scale is None else self.duration_scale.copy()
             # a bad id or value raises before any state changes; subscribe_json logs and drops the message
             for vid, val in st.data["psi"].items():
-                psi[base.idx(vid)] = float(val)
-            for vid, val in (st.data.get("duration_scale") or {}).items():
-                scale[base.idx(vid)] = float(val)
+                psi[base.idx(vid)] = _param(val, f"data.psi.{vid}", positive=False)
+            ds = st.data.get("duration_scale") or {}
+            if not isinstance(ds, dict):
+                raise MessageError("data.duration_scale: expected an object")
+            for vid, val in ds.items():
+                scale[base.idx(vid)] = _param(val, f"data.duration_scale.{vid}", positive=True)
             inst = with_duration_scales(with_arrivals(base, psi), scale)  # scales are relative to the plan's
             self.inst, self.duration_scale = inst, scale
             self.agent.inst = self.inst

@@ -79,7 +79,7 @@ from persmon_msgs_json.schemas import Token
 from persmon_planner.instance.model import Instance
 from persmon_planner.stochastic.direct_search import direct_search
 from persmon_planner.stochastic.local_moves import neighbouring_robots, try_pair
-from persmon_planner.stochastic.model import MarkovPolicy, policy_from_entry
+from persmon_planner.stochastic.model import MarkovPolicy, check_team_view, policy_from_entry
 from persmon_planner.stochastic.multi import RobotObjective, check_objective
 from persmon_planner.stochastic.objective import as_model, local_objective
 
@@ -646,6 +646,53 @@ class LocalMoveAgent:
 
     def _on_state(self, msg: Token, tid: Tid, now: float) -> list[Token]:
         return self._merge(msg.payload.get("team", {}), now)
+
+
+_REQUIRED = {"propose": ("pid", "tok", "vr", "vk", "r", "k", "move"), "accept": ("pid", "r", "k"),
+             "reject": ("pid", "k"), "abort": ("pid", "tok")}
+
+
+def check_payload(op: str, payload: dict[str, Any], n: int) -> None:
+    """Refuse a token message whose payload the agent could not handle, before it touches any state.
+
+    Types only (MessageError naming the field): ``gen`` an integer, ``tok`` three integers, ``pid`` a
+    string or integer, ``vr``/``vk`` integers >= 0, ``r``/``k`` agent entries and ``team`` a team view
+    (stochastic.model.policy_from_entry: row-stochastic chains on positions < n), ``clean`` robot ids,
+    ``done`` a boolean, ``reason`` a string, ``move`` an object.  A well-formed message can still be a
+    lie; only the team key (persmon_msgs_json.auth) keeps those out."""
+    from persmon_msgs_json import MessageError
+
+    def is_int(x: Any) -> bool:
+        return isinstance(x, int) and not isinstance(x, bool)
+
+    for key in _REQUIRED.get(op, ()):
+        if key not in payload:
+            raise MessageError(f"payload.{key}: missing in a {op!r} message")
+    pl = payload
+    if "gen" in pl and not is_int(pl["gen"]):
+        raise MessageError("payload.gen: expected an integer")
+    if "tok" in pl and not (isinstance(pl["tok"], list) and len(pl["tok"]) == 3 and all(map(is_int, pl["tok"]))):
+        raise MessageError("payload.tok: expected three integers")
+    if "pid" in pl and not (isinstance(pl["pid"], str) or is_int(pl["pid"])):
+        raise MessageError("payload.pid: expected a string")
+    for key in ("vr", "vk"):
+        if key in pl and not (is_int(pl[key]) and pl[key] >= 0):
+            raise MessageError(f"payload.{key}: expected an integer >= 0")
+    for key in ("r", "k"):
+        if key in pl:
+            policy_from_entry(pl[key], n, f"payload.{key}")
+    if "team" in pl:
+        check_team_view(pl["team"], n)
+    if "clean" in pl and not (isinstance(pl["clean"], list) and all(is_int(x) and x >= 0 for x in pl["clean"])):
+        raise MessageError("payload.clean: expected a list of robot ids")
+    if "done" in pl and not isinstance(pl["done"], bool):
+        raise MessageError("payload.done: expected true or false")
+    if "reason" in pl and not isinstance(pl["reason"], str):
+        raise MessageError("payload.reason: expected a string")
+    if "move" in pl and not isinstance(pl["move"], dict):
+        raise MessageError("payload.move: expected an object")
+    if "switch" in pl and not (isinstance(pl["switch"], (int, float)) and not isinstance(pl["switch"], bool)):
+        raise MessageError("payload.switch: expected a number")
 
 
 def _tid(tok: Any) -> Tid:

@@ -63,6 +63,7 @@ class InputGuard:
             node.get_logger().info("messages are signed and verified with the team key "
                                    f"(HMAC-SHA256, {key_file})")
         self.counts: dict[str, dict[str, int]] = {}
+        self.last_error = ""  # the traceback of the last ``errors`` entry (for tests and reports)
 
     def count(self, topic: str, what: str) -> None:
         c = self.counts.setdefault(topic, {"accepted": 0, "refused": 0, "errors": 0})
@@ -141,8 +142,9 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
             return
         except Exception as exc:  # noqa: BLE001 - the parser raises only MessageError; anything else is a bug
             g.count(topic, "errors")
+            g.last_error = traceback.format_exc()
             log.error(f"dropped {cls.TYPE} message on {topic}: parser bug {type(exc).__name__}: "
-                      f"{str(exc)[:200]}\n{traceback.format_exc()}")
+                      f"{str(exc)[:200]}\n{g.last_error}")
             return
         try:
             callback(parsed)
@@ -152,8 +154,9 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
             return
         except Exception as exc:  # noqa: BLE001 - a node must survive any input; but this is a bug
             g.count(topic, "errors")
+            g.last_error = traceback.format_exc()
             log.error(f"dropped {cls.TYPE} message on {topic}: {type(exc).__name__}: {str(exc)[:200]}\n"
-                      f"{traceback.format_exc()}")
+                      f"{g.last_error}")
             return
         g.count(topic, "accepted")
 

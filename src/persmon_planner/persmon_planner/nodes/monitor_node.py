@@ -17,7 +17,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from persmon_msgs_json import Detection, LatencyReport, Plan, Status, Token, VertexLatency, Visit, topics
+from persmon_msgs_json import (
+    Detection,
+    LatencyReport,
+    MessageError,
+    Plan,
+    Status,
+    Token,
+    VertexLatency,
+    Visit,
+    topics,
+)
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
@@ -25,6 +35,7 @@ from ..detections import EventBook
 from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, RobotWatch, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
+from ..stochastic.model import check_team_view
 from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
@@ -105,7 +116,11 @@ class MonitorNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def on_instance(self, msg: InstanceMsg) -> None:
-        self.inst = instance_from_dict(msg.document)
+        inst = instance_from_dict(msg.document)
+        inst.require_connected()  # InstanceError (logged and dropped) before any state changes
+        if self.plan is not None:
+            expected_gaps(inst, self.plan)  # the plan in force must fit the new instance
+        self.inst = inst
         self.tracker = LatencyTracker(self.inst.n)
         self.watch.diameter = float(np.max(self.inst.distance))
         if self.plan is not None:
@@ -119,6 +134,8 @@ class MonitorNode(Node):
             self.on_visit(v)
 
     def on_plan(self, plan: Plan) -> None:
+        if self.inst is not None:
+            expected_gaps(self.inst, plan)  # MessageError on a vertex or edge the instance lacks, before any change
         self.plan = plan
         self.plans.append(plan.to_dict())
         self.get_logger().info(f"monitor: plan {plan.plan_id} ({plan.kind}, {len(plan.robots)} robots)")
@@ -219,6 +236,8 @@ class MonitorNode(Node):
 
     def on_visit(self, v: Visit) -> None:
         if self.inst is None or self.tracker is None:
+            if len(self.early) >= 100_000:
+                raise MessageError("visit: more than 100000 visits before the instance; dropped")
             self.early.append(v)
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
@@ -231,8 +250,9 @@ class MonitorNode(Node):
             self.attacks.append(self.parse_attack(st))
             return
         if st.event == "alive" and isinstance(st.data.get("robot"), int):
-            if isinstance(st.data.get("agent"), dict):
-                self.adopt_entries({str(st.data["robot"]): st.data["agent"]})
+            if isinstance(st.data.get("agent"), dict) and self.inst is not None:
+                self.adopt_entries(check_team_view({str(st.data["robot"]): st.data["agent"]}, self.inst.n,
+                                                   "data.agent"))
             if self.watch.seen(st.data["robot"], st.time, visit=False, now=now_s(self)):
                 self.robot_back(st.data["robot"], st.time)
 
@@ -240,13 +260,15 @@ class MonitorNode(Node):
     def on_token(self, msg: Token) -> None:
         """Follow the robots' team views; after each adopted move report the team objective."""
 
+        team = msg.payload.get("team")
+        if team is not None and self.inst is not None:
+            check_team_view(team, self.inst.n)  # MessageError before any count changes
         st = self.token_stats
         st["messages"] += 1
         st["rounds"] = max(st["rounds"], msg.round)
         if msg.op == "token" and msg.payload.get("done"):
             st["converged"] = True
-        team = msg.payload.get("team")
-        if isinstance(team, dict):
+        if isinstance(team, dict) and self.inst is not None:
             self.adopt_entries(team)
 
     def adopt_entries(self, team: dict[str, Any]) -> None:
@@ -259,7 +281,7 @@ class MonitorNode(Node):
             return
         st = self.token_stats
         changed = False
-        for rid, e in team.items():
+        for rid, e in check_team_view(team, self.inst.n).items():
             r = int(rid)
             if r in self.team and int(e["v"]) > self.team[r][0]:
                 self.team[r] = policy_from_entry(e, self.inst.n)
@@ -280,9 +302,14 @@ class MonitorNode(Node):
     def parse_attack(self, st: Status) -> dict[str, Any]:
         """attack-when(j, i) started at ``start``: validate the announcement (raises -> dropped)."""
         d = st.data
+        if self.inst is None:
+            raise MessageError("attack: announced before the instance is known")
         for key in ("vertex", "when", "start", "L", "phi", "psi", "rho"):
             if key not in d:
-                raise ValueError(f"data.{key}: missing in attack announcement")
+                raise MessageError(f"data.{key}: missing in attack announcement")
+            if key not in ("vertex", "when") and (isinstance(d[key], bool) or not isinstance(d[key], (int, float))
+                                                  or not np.isfinite(d[key]) or d[key] < 0):
+                raise MessageError(f"data.{key}: expected a finite number >= 0, got {str(d[key])[:40]}")
         return {**d, "j": self.inst.idx(d["vertex"]), "i": self.inst.idx(d["when"]),
                 "start": float(d["start"]), "L": float(d["L"])}
 

@@ -12,12 +12,12 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import Plan, Status, topics
+from persmon_msgs_json import MessageError, Plan, Status, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..instance import InstanceError, instance_to_dict, load_instance
 from ..scenario import default_instance_path
-from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import guard, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class PlannerNode(Node):
@@ -117,10 +117,15 @@ class PlannerNode(Node):
         if st.event != "replan" or self.inst is None:
             return
         ids = st.data.get("robots")
-        if not isinstance(ids, list) or not ids or not all(isinstance(i, int) for i in ids):
-            self.get_logger().warning(f"replan: data.robots must be a non-empty list of robot ids, got {ids!r}")
-            return
-        start = float(st.data.get("start_time", now_s(self)))
+        limit = guard(self).limits.max_robots
+        if (not isinstance(ids, list) or not ids or len(ids) > limit or len(set(ids)) != len(ids)
+                or not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < 2**31 for i in ids)):
+            raise MessageError(f"data.robots: expected a non-empty list of at most {limit} distinct robot ids, "
+                               f"got {str(ids)[:80]}")
+        start = st.data.get("start_time", now_s(self))
+        if isinstance(start, bool) or not isinstance(start, (int, float)) or not 0 <= start < 1e15:
+            raise MessageError(f"data.start_time: expected a simulated time >= 0, got {str(start)[:40]}")
+        start = float(start)
         if self.plan is not None and sorted(r.robot for r in self.plan.robots) == sorted(ids):
             return  # nothing changed (e.g. a duplicate request)
         self.get_logger().info(f"re-planning for robots {sorted(ids)} from t={start:g} ({st.data.get('reason', '')})")

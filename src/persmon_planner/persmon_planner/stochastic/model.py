@@ -108,21 +108,55 @@ class MarkovPolicy:
         return {"vertices": ids, "matrix": self.matrix.tolist()}
 
 
-def policy_from_entry(entry: dict[str, Any], n: int | None = None) -> tuple[int, MarkovPolicy]:
-    """A robot's agreed state ``{v, vertices, matrix}`` (token views, heartbeats) as ``(version, policy)``.
+def policy_from_entry(entry: Any, n: int | None = None, path: str = "agent entry") -> tuple[int, MarkovPolicy]:
+    """A robot's agreed state ``{v, vertices, matrix[, switch]}`` (token views, heartbeats) as
+    ``(version, policy)``.
 
-    Raises ValueError naming the field when it is malformed (``n``: vertices must be positions < n)."""
-    try:
-        v = int(entry["v"])
-        vs = [int(x) for x in entry["vertices"]]
-        P = np.asarray(entry["matrix"], dtype=float)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"agent entry: {type(exc).__name__}: {exc}") from exc
-    if P.shape != (len(vs), len(vs)):
-        raise ValueError(f"agent entry.matrix: expected {len(vs)} x {len(vs)} for {len(vs)} vertices, got {P.shape}")
-    if n is not None and not all(0 <= x < n for x in vs):
-        raise ValueError(f"agent entry.vertices: positions must lie in [0, {n}), got {vs}")
-    return v, MarkovPolicy(vs, P)
+    Raises MessageError (a ValueError) naming the field when it is malformed: ``v`` an integer >= 0,
+    ``vertices`` distinct positions (< ``n`` if given), ``matrix`` square over them, entries finite
+    and >= 0, rows summing to 1 (1e-6, as the plan schema), ``switch`` a finite number if present.
+    A message is untrusted input: whatever passes here can be sampled from and evaluated."""
+    from persmon_msgs_json import MessageError
+
+    if not isinstance(entry, dict):
+        raise MessageError(f"{path}: expected an object, got {type(entry).__name__}")
+    v, vs, M = entry.get("v"), entry.get("vertices"), entry.get("matrix")
+    if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+        raise MessageError(f"{path}.v: expected an integer >= 0, got {str(v)[:40]}")
+    if (not isinstance(vs, list) or not vs
+            or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in vs)):
+        raise MessageError(f"{path}.vertices: expected a non-empty list of vertex positions")
+    if len(set(vs)) != len(vs) or (n is not None and max(vs) >= n):
+        raise MessageError(f"{path}.vertices: positions must be distinct and lie in [0, {n}), got {vs[:20]}")
+    k = len(vs)
+    if not isinstance(M, list) or len(M) != k or not all(isinstance(row, list) and len(row) == k for row in M):
+        raise MessageError(f"{path}.matrix: expected {k} x {k} for {k} vertices")
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for row in M for x in row):
+        raise MessageError(f"{path}.matrix: entries must be numbers")
+    P = np.asarray(M, dtype=float)
+    if not np.isfinite(P).all() or (P < 0).any() or np.abs(P.sum(axis=1) - 1.0).max() > 1e-6:
+        raise MessageError(f"{path}.matrix: expected a row-stochastic matrix (finite entries >= 0, rows sum to 1)")
+    sw = entry.get("switch", 0.0)
+    if isinstance(sw, bool) or not isinstance(sw, (int, float)) or not np.isfinite(sw):
+        raise MessageError(f"{path}.switch: expected a finite number, got {str(sw)[:40]}")
+    return v, MarkovPolicy(list(vs), P)
+
+
+def check_team_view(team: Any, n: int, path: str = "payload.team") -> dict[int, dict[str, Any]]:
+    """A team view ``{robot id (string): entry}`` checked entry by entry (MessageError naming the field)."""
+    from persmon_msgs_json import MessageError
+
+    if not isinstance(team, dict):
+        raise MessageError(f"{path}: expected an object, got {type(team).__name__}")
+    out = {}
+    for rid, e in team.items():
+        if isinstance(rid, int) and not isinstance(rid, bool) and 0 <= rid < 10**9:
+            pass  # already checked (our own views)
+        elif not (isinstance(rid, str) and rid.isascii() and rid.isdigit() and len(rid) < 10):
+            raise MessageError(f"{path}: keys must be robot ids, got {str(rid)[:40]!r}")
+        policy_from_entry(e, n, f"{path}.{rid}")
+        out[int(rid)] = e
+    return out
 
 
 # --------------------------------------------------------------------------- instance data

@@ -1,0 +1,286 @@
+"""Hostile input: every subscription of every node survives any string, and a refused message changes nothing.
+
+Each node's subscription callbacks are called directly (the callback rclpy would run) with
+documents hypothesis derives from the real messages of a running patrol: mutated fields (huge and
+deep values, NaN and Infinity, wrong types, unknown vertices and robots), deleted and duplicated
+keys, arbitrary text, numbers too long to convert, nesting past the recursion limit, enormous
+arrays.  Checked after every document: no exception escapes; the node's guard counts no *error*
+(an exception other than the MessageError / InstanceError that name a field: a bug); when the
+message was refused, a fingerprint of the node's whole state is unchanged.  After each run of
+documents the node still does its job on a valid message.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+import rclpy
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from persmon_msgs_json import Instance as InstanceMsg
+from persmon_msgs_json import Status, Token, Visit, topics
+from persmon_planner.instance import instance_to_dict
+from persmon_planner.nodes.common import guard
+from persmon_planner.nodes.monitor_node import MonitorNode
+from persmon_planner.nodes.planner_node import PlannerNode
+from persmon_planner.plans import plan_to_chains
+from persmon_robot.attacker_node import AttackerNode
+from persmon_robot.robot_node import RobotNode
+
+SETTINGS = settings(max_examples=30, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                           HealthCheck.function_scoped_fixture])
+
+
+# ----------------------------------------------------------------------------- node state
+def fingerprint(obj: Any, depth: int = 0) -> Any:
+    """A comparable image of an object's data (ROS handles reduced to their type)."""
+    if depth > 14:
+        return "..."
+    if obj is None or isinstance(obj, (bool, int, float, str, bytes)):
+        return ("nan",) if isinstance(obj, float) and obj != obj else obj
+    if isinstance(obj, np.ndarray):
+        return ("nd", obj.shape, obj.dtype.str, obj.tobytes())
+    if isinstance(obj, np.generic):
+        return fingerprint(obj.item(), depth)
+    if isinstance(obj, dict):
+        return ("dict", tuple((repr(k), fingerprint(v, depth + 1)) for k, v in obj.items()))
+    if isinstance(obj, (list, tuple)) or type(obj).__name__ == "deque":
+        return (type(obj).__name__, tuple(fingerprint(v, depth + 1) for v in obj))
+    if isinstance(obj, (set, frozenset)):
+        return ("set", tuple(sorted(repr(v) for v in obj)))
+    mod = type(obj).__module__ or ""
+    if mod.startswith("persmon") and hasattr(obj, "__dict__"):
+        return (type(obj).__name__, fingerprint({k: v for k, v in vars(obj).items()
+                                                 if not k.startswith("__")}, depth + 1))
+    if hasattr(obj, "bit_generator"):  # numpy Generator: its state
+        return ("rng", repr(obj.bit_generator.state))
+    return type(obj).__name__
+
+
+def node_state(node) -> Any:
+    return fingerprint({k: v for k, v in vars(node).items() if not k.startswith("_")})
+
+
+def deliver(node, topic: str, text: str) -> None:
+    subs = [s for s in node.subscriptions if s.topic_name == topic]
+    assert subs, f"{node.get_name()} does not subscribe to {topic}"
+    for s in subs:
+        s.callback(String(data=text))
+
+
+def feed_and_check(node, topic: str, text: str) -> str:
+    """Deliver one document; assert no bug surfaced and that a refusal changed nothing."""
+    g = guard(node)
+    before = dict(g.counts.get(topic, {"accepted": 0, "refused": 0, "errors": 0}))
+    fp = node_state(node)
+    deliver(node, topic, text)
+    after = g.counts[topic]
+    assert after["errors"] == before["errors"], f"{node.get_name()} on {topic}: {g.last_error}\n{text[:300]}"
+    if after["refused"] > before["refused"]:
+        assert node_state(node) == fp, f"{node.get_name()} changed state on a refused message: {text[:300]}"
+        return "refused"
+    return "accepted"
+
+
+# ----------------------------------------------------------------------------- a patrol's messages
+class Team:
+    """Planner, monitor, robot 0 (and an attacker) holding the first plan; the messages they exchange."""
+
+    def __init__(self, kind: str) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        c = self.context
+        if kind == "walks":
+            self.planner = PlannerNode(context=c, parameter_overrides=[Parameter("robots", value=3)])
+            robot_params = [Parameter("robot_id", value=0)]
+        else:
+            self.planner = PlannerNode(context=c, parameter_overrides=[
+                Parameter("robots", value=2), Parameter("kind", value="markov"), Parameter("algorithm", value="regions")])
+            robot_params = [Parameter("robot_id", value=0), Parameter("distributed", value=True)]
+        self.monitor = MonitorNode(context=c, parameter_overrides=[Parameter("event_rate", value=0.0)])
+        self.robot = RobotNode(context=c, parameter_overrides=robot_params)
+        self.attacker = AttackerNode(context=c, parameter_overrides=[Parameter("robot", value=0)])
+        self.nodes = [self.planner, self.monitor, self.robot, self.attacker]
+        inst, plan = self.planner.inst, self.planner.plan
+        self.inst = inst
+        self.instance_doc = InstanceMsg(document=instance_to_dict(inst)).to_dict()
+        self.plan_doc = plan.to_dict()
+        for n in (self.monitor, self.robot, self.attacker):
+            for s in n.subscriptions:
+                if s.topic_name == topics.INSTANCE:
+                    s.callback(String(data=json.dumps(self.instance_doc)))
+        for n in (self.monitor, self.robot):
+            deliver(n, topics.PLAN, json.dumps(self.plan_doc))
+        assert self.monitor.plan is not None and self.robot.segments
+        ids = inst.ids
+        self.visit_doc = Visit(robot=0, vertex=ids[1], arrive=3.0, depart=4.0).to_dict()
+        if kind == "markov":
+            chains = plan_to_chains(inst, plan)
+            entries = {str(r): {"v": 1, "vertices": list(map(int, vs)), "matrix": P.tolist(), "switch": 20.0}
+                       for r, (vs, P) in chains.items()}
+        else:
+            entries = {"0": {"v": 1, "vertices": [0, 1], "matrix": [[0.0, 1.0], [1.0, 0.0]], "switch": 20.0}}
+        e0 = entries["0"]
+        e1 = entries.get("1", e0)
+        self.status_docs = [
+            Status(event="alive", time=5.0, data={"robot": 1, "plan_id": 0, "agent": e1}).to_dict(),
+            Status(event="replan", time=5.0, data={"robots": [0, 1], "start_time": 50.0, "reason": "test"}).to_dict(),
+            Status(event="params", time=5.0, data={"psi": {str(v): 0.2 for v in ids},
+                                                   "duration_scale": {str(v): 1.5 for v in ids}}).to_dict(),
+            Status(event="attack", time=5.0, data={"vertex": ids[2], "when": ids[0], "start": 6.0, "L": 8,
+                                                   "phi": 1.0, "psi": 5.0, "rho": 5.0}).to_dict(),
+            Status(event="robot_lost", time=5.0, data={"robot": 1, "last_visit": 3.0}).to_dict(),
+        ]
+        gen = getattr(self.robot.agent, "gen", 0)
+        pl = {"gen": gen, "tok": [1, 0, 1]}
+        self.token_docs = [
+            Token(op="token", sender=1, receiver=0, seq=0, round=1, payload={**pl, "team": entries, "clean": [1]}),
+            Token(op="state", sender=1, receiver=-1, payload={**pl, "team": entries}),
+            Token(op="propose", sender=1, receiver=0, payload={**pl, "pid": "x", "vr": 0, "vk": 0, "r": e1, "k": e0,
+                                                             "switch": 20.0, "move": {}}),
+            Token(op="accept", sender=1, receiver=0, payload={**pl, "pid": "x", "r": e1, "k": e0}),
+            Token(op="reject", sender=1, receiver=0, payload={**pl, "pid": "x", "k": e0, "reason": "busy"}),
+            Token(op="abort", sender=1, receiver=0, payload={**pl, "pid": "x"}),
+        ]
+        self.token_docs = [t.to_dict() for t in self.token_docs]
+
+    def templates(self, topic: str) -> list[dict[str, Any]]:
+        return {topics.INSTANCE: [self.instance_doc], topics.PLAN: [self.plan_doc], topics.VISITS: [self.visit_doc],
+                topics.STATUS: self.status_docs, topics.TOKEN: self.token_docs}[topic]
+
+    def close(self) -> None:
+        for n in self.nodes:
+            n.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture(scope="module", params=["walks", "markov"])
+def team(request):
+    t = Team(request.param)
+    yield t
+    t.close()
+
+
+# ----------------------------------------------------------------------------- hostile documents
+_leaf = st.one_of(
+    st.none(), st.booleans(), st.integers(-2**70, 2**70), st.sampled_from([0, 1, -1, 2**63, 10**300]),
+    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e308, -0.0, 5e-324]),
+    st.text(st.characters(blacklist_categories=("Cs",)), max_size=12),
+    st.sampled_from(["ghost", "0", "1", 99, 12, "NaN", ""]),
+)
+_values = st.recursive(_leaf, lambda c: st.lists(c, max_size=6) | st.dictionaries(st.text(max_size=6), c, max_size=6),
+                       max_leaves=16)
+
+
+def _paths(doc: Any, path: tuple = ()) -> list[tuple]:
+    out = [path]
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out += _paths(v, path + (k,))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc[:8]):
+            out += _paths(v, path + (i,))
+    return out
+
+
+def _set(doc: Any, path: tuple, value: Any, delete: bool = False) -> Any:
+    if not path:
+        return value
+    parent = doc
+    for p in path[:-1]:
+        parent = parent[p]
+    if delete:
+        del parent[path[-1]]
+    else:
+        parent[path[-1]] = value
+    return doc
+
+
+def _special(doc: dict[str, Any], draw) -> str:
+    """Documents no random mutation reaches: what broke the nodes before, and worse."""
+    text = json.dumps(doc)
+    key = draw(st.sampled_from(sorted(doc)))
+    what = draw(st.sampled_from(["long", "deep", "array", "dup", "nan", "truncated"]))
+    head = json.dumps({k: v for k, v in doc.items() if k != key})[:-1]
+    if what == "long":  # more digits than int() converts: ValueError in json.loads before the fix
+        return head + f', "{key}": 1' + "0" * draw(st.integers(4300, 6000)) + "}"
+    if what == "deep":  # RecursionError in json.loads before the fix
+        d = draw(st.integers(2000, 20000))
+        return head + f', "{key}": ' + "[" * d + "]" * d + "}"
+    if what == "array":
+        return head + f', "{key}": [' + ",".join(["0"] * draw(st.integers(10**4, 5 * 10**4))) + "]}"
+    if what == "dup":
+        return "{" + f'"{key}": {json.dumps(draw(_values))}, ' + text[1:]
+    if what == "nan":
+        return head + f', "{key}": {draw(st.sampled_from(["NaN", "Infinity", "-Infinity"]))}' + "}"
+    return text[:draw(st.integers(0, len(text) - 1))]
+
+
+@st.composite
+def hostile(draw, templates: list[dict[str, Any]]) -> str:
+    tpl = draw(st.sampled_from(templates))
+    how = draw(st.sampled_from(["mutate", "mutate", "mutate", "mutate", "special", "special", "text", "valid"]))
+    if how == "text":
+        return draw(st.text(max_size=200))
+    if how == "special":
+        return _special(tpl, draw)
+    doc = copy.deepcopy(tpl)
+    if how == "mutate":
+        for _ in range(draw(st.integers(1, 3))):
+            path = draw(st.sampled_from(_paths(doc)))
+            if path and draw(st.booleans()) and isinstance(doc, dict):
+                doc = _set(doc, path, None, delete=True)
+            else:
+                doc = _set(doc, path, draw(_values))
+    return json.dumps(doc)
+
+
+# ----------------------------------------------------------------------------- the properties
+CASES = [("planner", topics.STATUS), ("monitor", topics.INSTANCE), ("monitor", topics.PLAN),
+         ("monitor", topics.VISITS), ("monitor", topics.STATUS), ("monitor", topics.TOKEN),
+         ("robot", topics.INSTANCE), ("robot", topics.PLAN), ("robot", topics.STATUS), ("robot", topics.TOKEN),
+         ("attacker", topics.INSTANCE), ("attacker", topics.VISITS)]
+
+
+@pytest.mark.parametrize("who, topic", CASES, ids=[f"{w}-{t.rsplit('/', 1)[1]}" for w, t in CASES])
+def test_every_subscription_survives_any_document(team, who, topic):
+    node = getattr(team, who)
+    if not any(s.topic_name == topic for s in node.subscriptions):
+        pytest.skip(f"{who} does not subscribe to {topic} in this team")
+    outcomes: list[str] = []
+
+    @SETTINGS
+    @given(doc=hostile(team.templates(topic)))
+    def run(doc):
+        outcomes.append(feed_and_check(node, topic, doc))
+
+    run()
+    assert "refused" in outcomes  # the generator does reach the refusals
+    # the node still does its job with valid input afterwards
+    feed_and_check(node, topics.INSTANCE, json.dumps(team.instance_doc)) if who != "planner" else None
+    if who == "monitor":
+        n = len(node.tracker)
+        assert feed_and_check(node, topics.VISITS, json.dumps(team.visit_doc)) == "accepted"
+        assert len(node.tracker) == n + 1 and node.tracker.vertex[-1] == 1
+    elif who == "robot":
+        doc = dict(team.plan_doc, plan_id=10_000 + len(outcomes))
+        assert feed_and_check(node, topics.PLAN, json.dumps(doc)) == "accepted"
+        assert node.segments[-1][2] == doc["plan_id"]
+    elif who == "attacker":
+        n = len(node.seen)
+        assert feed_and_check(node, topics.VISITS, json.dumps(team.visit_doc)) == "accepted"
+        assert node.seen[-1][0] == 1 and len(node.seen) == n + 1
+    else:
+        robots = sorted({r.robot for r in node.plan.robots} ^ {7})  # a set the plan does not have yet
+        st_doc = Status(event="replan", time=1.0, data={"robots": robots, "start_time": 100.0}).to_dict()
+        assert feed_and_check(node, topics.STATUS, json.dumps(st_doc)) == "accepted"
+        assert sorted(r.robot for r in node.plan.robots) == robots
