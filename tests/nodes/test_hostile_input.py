@@ -13,6 +13,8 @@ documents the node still does its job on a valid message.
 from __future__ import annotations
 
 import copy
+import functools
+import hashlib
 import json
 from typing import Any
 
@@ -48,7 +50,7 @@ def fingerprint(obj: Any, depth: int = 0) -> Any:
     if obj is None or isinstance(obj, (bool, int, float, str, bytes)):
         return ("nan",) if isinstance(obj, float) and obj != obj else obj
     if isinstance(obj, np.ndarray):
-        return ("nd", obj.shape, obj.dtype.str, obj.tobytes())
+        return ("nd", obj.shape, obj.dtype.str, hashlib.sha1(np.ascontiguousarray(obj).tobytes()).hexdigest())
     if isinstance(obj, np.generic):
         return fingerprint(obj.item(), depth)
     if isinstance(obj, dict):
@@ -58,12 +60,20 @@ def fingerprint(obj: Any, depth: int = 0) -> Any:
     if isinstance(obj, (set, frozenset)):
         return ("set", tuple(sorted(repr(v) for v in obj)))
     mod = type(obj).__module__ or ""
+    if type(obj).__name__ == "StochasticModel":  # derived from the instance (fingerprinted itself), and large
+        return "StochasticModel"
     if mod.startswith("persmon") and hasattr(obj, "__dict__"):
+        cached = _cached(type(obj))  # lazily computed, derived values: filling them in is no change
         return (type(obj).__name__, fingerprint({k: v for k, v in vars(obj).items()
-                                                 if not k.startswith("__")}, depth + 1))
+                                                 if not k.startswith("__") and k not in cached}, depth + 1))
     if hasattr(obj, "bit_generator"):  # numpy Generator: its state
         return ("rng", repr(obj.bit_generator.state))
     return type(obj).__name__
+
+
+@functools.cache
+def _cached(cls: type) -> frozenset[str]:
+    return frozenset(k for c in cls.__mro__ for k, v in vars(c).items() if isinstance(v, functools.cached_property))
 
 
 def node_state(node) -> Any:
@@ -103,8 +113,8 @@ class Team:
             self.planner = PlannerNode(context=c, parameter_overrides=[Parameter("robots", value=3)])
             robot_params = [Parameter("robot_id", value=0)]
         else:
-            self.planner = PlannerNode(context=c, parameter_overrides=[
-                Parameter("robots", value=2), Parameter("kind", value="markov"), Parameter("algorithm", value="regions")])
+            self.planner = PlannerNode(context=c, parameter_overrides=[Parameter("robots", value=2), Parameter(
+                "kind", value="markov"), Parameter("algorithm", value="regions")])
             robot_params = [Parameter("robot_id", value=0), Parameter("distributed", value=True)]
         self.monitor = MonitorNode(context=c, parameter_overrides=[Parameter("event_rate", value=0.0)])
         self.robot = RobotNode(context=c, parameter_overrides=robot_params)

@@ -34,7 +34,7 @@ class Limits:
     magnitude above the largest instance benchmarked (200 vertices, 20 robots).
     """
 
-    max_message_bytes: int = 16 * 2**20
+    max_message_bytes: int = 8 * 2**20
     max_depth: int = 32
     max_vertices: int = 2000
     max_edges: int = 100_000
@@ -96,9 +96,10 @@ def check_tree(doc: Any, limits: Limits = DEFAULT_LIMITS) -> None:
             raise MessageError(f"{path or '<document>'}: integer out of range (more than 64 bits)")
 
 
-def loads(doc: str | bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
+def loads(doc: str | bytes, limits: Limits = DEFAULT_LIMITS, tree: bool = True) -> Any:
     """Parse JSON text for a message: every failure is a MessageError, checked in the order of their
-    cost (size, then decoding, then check_tree)."""
+    cost (size, then decoding, then check_tree unless ``tree`` is false: Message.admit runs it after
+    the cheap size checks of the message type)."""
     if isinstance(doc, str):
         size = len(doc) if len(doc) * 4 <= limits.max_message_bytes else len(doc.encode("utf-8", "surrogatepass"))
     elif isinstance(doc, (bytes, bytearray)):
@@ -115,7 +116,8 @@ def loads(doc: str | bytes, limits: Limits = DEFAULT_LIMITS) -> Any:
         raise MessageError(f"<document>: nested deeper than max_depth={limits.max_depth}") from None
     except ValueError as exc:  # e.g. an integer of more than sys.get_int_max_str_digits() digits, bad UTF-8
         raise MessageError(f"<document>: not valid JSON ({str(exc)[:120]})") from None
-    check_tree(d, limits)
+    if tree:
+        check_tree(d, limits)
     return d
 
 
@@ -212,14 +214,16 @@ class Message:
         """Parse and validate; raises MessageError naming the field, and nothing else."""
         limits = limits or DEFAULT_LIMITS
         if isinstance(doc, (str, bytes, bytearray)):
-            doc = loads(doc, limits)
-        else:
-            check_tree(doc, limits)
+            doc = loads(doc, limits, tree=False)
         return cls.from_doc(doc, limits)
 
     @classmethod
-    def from_doc(cls, doc: Any, limits: Limits = DEFAULT_LIMITS):
-        """``from_json`` of a document that already passed :func:`loads` (or :func:`check_tree`)."""
+    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
+        """The message type's size limits, checked before anything walks the document (any shape)."""
+
+    @classmethod
+    def admit(cls, doc: Any, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
+        """Type tag, schema version, the size limits, then :func:`check_tree`: everything but the fields."""
         d = _dict(doc, "<document>")
         t = d.get("type", cls.TYPE)
         if t != cls.TYPE:
@@ -227,6 +231,14 @@ class Message:
         ver = d.get("schema_version")
         if ver != SCHEMA_VERSION:
             raise MessageError(f"schema_version: expected {SCHEMA_VERSION}, got {_short(ver)}")
+        cls.sizes(d, limits)
+        check_tree(d, limits)
+        return d
+
+    @classmethod
+    def from_doc(cls, doc: Any, limits: Limits = DEFAULT_LIMITS, admitted: bool = False):
+        """``from_json`` of a decoded document (``admitted``: :meth:`admit` has already passed)."""
+        d = doc if admitted else cls.admit(doc, limits)
         try:
             return cls.parse(d, limits)
         except RecursionError:  # cannot happen after check_tree; kept so that nothing but MessageError leaves
@@ -246,14 +258,19 @@ class Instance(Message):
     document: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
+    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
+        doc = d.get("document")
+        vs, es = (doc.get("vertices"), doc.get("edges")) if isinstance(doc, dict) else (None, None)
+        if isinstance(vs, list) and len(vs) > limits.max_vertices:
+            raise MessageError(f"document.vertices: {len(vs)} vertices, more than max_vertices={limits.max_vertices}")
+        if isinstance(es, list) and len(es) > limits.max_edges:
+            raise MessageError(f"document.edges: {len(es)} edges, more than max_edges={limits.max_edges}")
+
+    @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Instance:
         doc = _dict(_req(d, "document", ""), "document")
-        vs = _list(_req(doc, "vertices", "document."), "document.vertices", nonempty=True)
-        es = _list(_req(doc, "edges", "document."), "document.edges")
-        if len(vs) > limits.max_vertices:
-            raise MessageError(f"document.vertices: {len(vs)} vertices, more than max_vertices={limits.max_vertices}")
-        if len(es) > limits.max_edges:
-            raise MessageError(f"document.edges: {len(es)} edges, more than max_edges={limits.max_edges}")
+        _list(_req(doc, "vertices", "document."), "document.vertices", nonempty=True)
+        _list(_req(doc, "edges", "document."), "document.edges")
         return cls(document=doc)
 
 
@@ -304,13 +321,27 @@ class Plan(Message):
         return next((r for r in self.robots if r.robot == rid), None)
 
     @classmethod
+    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
+        robots = d.get("robots")
+        if not isinstance(robots, list):
+            return
+        if len(robots) > limits.max_robots:
+            raise MessageError(f"robots: {len(robots)} robots, more than max_robots={limits.max_robots}")
+        for k, r in enumerate(robots):
+            if not isinstance(r, dict):
+                continue
+            for key, lim, name in (("walk", limits.max_walk_length, "max_walk_length"),
+                                   ("vertices", limits.max_vertices, "max_vertices")):
+                x = r.get(key)
+                if isinstance(x, list) and len(x) > lim:
+                    raise MessageError(f"robots[{k}].{key}: {len(x)} entries, more than {name}={lim}")
+
+    @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Plan:
         kind = _req(d, "kind", "")
         if kind not in ("walks", "markov"):
             raise MessageError(f"kind: expected 'walks' or 'markov', got {_short(kind)}")
         robots_raw = _list(_req(d, "robots", ""), "robots")
-        if len(robots_raw) > limits.max_robots:
-            raise MessageError(f"robots: {len(robots_raw)} robots, more than max_robots={limits.max_robots}")
         robots: list[RobotWalk | RobotChain] = []
         seen: set[int] = set()
         for k, r in enumerate(robots_raw):
@@ -322,9 +353,6 @@ class Plan(Message):
             seen.add(rid)
             if kind == "walks":
                 walk = _list(_req(r, "walk", p + "."), f"{p}.walk", nonempty=True)
-                if len(walk) > limits.max_walk_length:
-                    raise MessageError(f"{p}.walk: {len(walk)} entries, more than max_walk_length="
-                                       f"{limits.max_walk_length}")
                 walk = [_vid(v, f"{p}.walk[{i}]") for i, v in enumerate(walk)]
                 holds = _list(r.get("holds", [0.0] * len(walk)), f"{p}.holds")
                 if len(holds) != len(walk):
@@ -335,9 +363,6 @@ class Plan(Message):
                 robots.append(RobotWalk(rid, walk, holds, phase))
             else:
                 verts = _list(_req(r, "vertices", p + "."), f"{p}.vertices", nonempty=True)
-                if len(verts) > limits.max_vertices:
-                    raise MessageError(f"{p}.vertices: {len(verts)} vertices, more than max_vertices="
-                                       f"{limits.max_vertices}")
                 verts = [_vid(v, f"{p}.vertices[{i}]") for i, v in enumerate(verts)]
                 mat = _list(_req(r, "matrix", p + "."), f"{p}.matrix")
                 if len(mat) != len(verts):
@@ -511,11 +536,7 @@ MESSAGES: dict[str, type[Message]] = {
 def parse_any(doc: str | bytes | dict[str, Any], limits: Limits | None = None) -> Message:
     """Parse a message of any known type from its ``type`` tag (MessageError on anything else)."""
     limits = limits or DEFAULT_LIMITS
-    if isinstance(doc, (str, bytes, bytearray)):
-        d = loads(doc, limits)
-    else:
-        check_tree(doc, limits)
-        d = doc
+    d = loads(doc, limits, tree=False) if isinstance(doc, (str, bytes, bytearray)) else doc
     t = d.get("type") if isinstance(d, dict) else None
     if not isinstance(t, str) or t not in MESSAGES:
         raise MessageError(f"type: expected one of {sorted(MESSAGES)}, got {_short(t if isinstance(d, dict) else d)}")

@@ -51,6 +51,9 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timeout", type=float, default=120.0, help="wall seconds before giving up")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
+    p.add_argument("--team-key", default="", metavar="FILE",
+                   help="sign and verify every message with this team key (HMAC-SHA256; make one with "
+                        "'python -m persmon_msgs_json.auth FILE')")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
 
@@ -192,13 +195,15 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          estimate=args.online,
                          monitor_params={"change_at": float(args.change_at),
                                          "change_psi_factor": float(args.change_psi),
-                                         "change_duration_factor": float(args.change_duration)})
+                                         "change_duration_factor": float(args.change_duration)},
+                         team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
           f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed:g}x",
           flush=True)
     code, s = run_processes(args, specs, out, robots)
     if s is None:
         return 1
+    print_input(s)
     summary_path = out / "summary.json"
     first = Plan.from_json(s["plans"][0])
     f0 = evaluate_markov(inst, [MarkovPolicy(v, P) for v, P in plan_to_chains(inst, first).values()])
@@ -231,6 +236,27 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                                                               for r, vs in team.items()})
     print(f"wrote {png}, {summary_path}")
     return code
+
+
+def _key_path(args: argparse.Namespace) -> str:
+    """``--team-key`` as an absolute path (checked here, so a bad file fails before any node starts)."""
+    if not args.team_key:
+        return ""
+    from persmon_msgs_json.auth import load_key
+
+    load_key(args.team_key)  # ValueError naming the file
+    return str(Path(args.team_key).resolve())
+
+
+def print_input(summary: dict) -> None:
+    """One line on what the monitor refused (malformed, too large, unauthenticated)."""
+    inp = summary.get("input") or {}
+    if not inp.get("refused") and not inp.get("errors"):
+        return
+    auth = inp.get("auth")
+    print(f"monitor input: {inp['accepted']} messages accepted, {inp['refused']} refused, {inp['errors']} errors"
+          + ("" if auth is None else f"; authentication: {auth['unsigned']} unsigned, {auth['forged']} forged, "
+             f"{auth['replayed']} replayed dropped"))
 
 
 def online_changes(inst, params: dict) -> str:
@@ -277,13 +303,15 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
-                         report_period=duration / (100 if args.lose_robot is not None else 20))
+                         report_period=duration / (100 if args.lose_robot is not None else 20),
+                         team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed:g}x; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)
     if summary is None:
         return 1
     summary_path = out / "summary.json"
+    print_input(summary)
     plan = Plan.from_json(summary["plan"])
     pred = evaluate_walk_plan(inst, plan)
     observed = {str(v["vertex"]): v for v in summary["latency"]["vertices"]}

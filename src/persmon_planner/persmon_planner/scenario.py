@@ -54,8 +54,10 @@ def patrol_nodes(
     event_rate: float = 1.0,
     estimate: bool = False,
     monitor_params: dict[str, Any] | None = None,
+    team_key_file: str = "",
 ) -> list[NodeSpec]:
-    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters."""
+    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
+    ``team_key_file``: every node but the clock signs and verifies its messages with this key."""
     nodes = [
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
@@ -72,4 +74,8 @@ def patrol_nodes(
                                   "chain_search": bool(chain_search), "objective": objective}
         params.update((robot_params or {}).get(k, {}))
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params))
+    if team_key_file:
+        for s in nodes:
+            if s.executable != "clock":
+                s.parameters["team_key_file"] = str(team_key_file)
     return nodes

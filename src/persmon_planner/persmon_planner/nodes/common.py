@@ -77,10 +77,10 @@ class InputGuard:
 
     def receive(self, cls: type[M], topic: str, data: Any) -> M:
         """Limits, decoding, authentication, schema: raises MessageError (AuthError) and nothing else."""
-        doc = loads(data, self.limits)
+        doc = cls.admit(loads(data, self.limits, tree=False), self.limits)
         if self.auth is not None:
             self.auth.verify(doc, topic)
-        return cls.from_doc(doc, self.limits)
+        return cls.from_doc(doc, self.limits, admitted=True)
 
     def wrap(self, topic: str, msg: Message) -> String:
         text = msg.to_json()

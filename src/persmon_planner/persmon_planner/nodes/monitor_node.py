@@ -36,7 +36,7 @@ from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, RobotWatch, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
 from ..stochastic.model import check_team_view
-from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import guard, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 def _num(x: float) -> float | None:
@@ -456,6 +456,7 @@ class MonitorNode(Node):
             "distributed": self.token_stats,
             "recovery": self.recovery_stats(now),
             "plans": self.plans,
+            "input": guard(self).summary(),
         }
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:

@@ -1,0 +1,112 @@
+"""A running team (``persmon demo --team-key``, every node its own process) sprayed on every topic.
+
+While the demo runs, this test publishes on every persmon topic what broke the nodes before
+(numbers too long to convert, nesting past the recursion limit), absurd documents (an instance of
+20,000 vertices, a walk of 150,000 entries), NaN, duplicated keys, garbage text, and valid-looking
+messages that are unsigned, signed with the wrong key, or replays of the team's own visits.  The
+team must keep patrolling with exact latencies: every node alive to the end, the monitor's
+observed maximum latency equal to the exact evaluation of the plan at every vertex, no error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from std_msgs.msg import String
+
+from persmon_msgs_json import Plan, RobotWalk, Status, Visit, topics
+from persmon_msgs_json.auth import TeamAuth, write_key
+from persmon_msgs_json.ros import latched_qos, stream_qos
+from persmon_planner.instance import load_instance
+from persmon_planner.plans import evaluate_walk_plan
+from persmon_planner.scenario import default_instance_path
+
+
+def hostile_documents(ids: list) -> dict[str, list[str]]:
+    """Per topic, the documents sprayed (cycled through)."""
+    mallory = TeamAuth(b"not the team key, but long enough", sender="/persmon_robot_0")
+    visit = Visit(robot=0, vertex=ids[3], arrive=50.0, depart=50.0)
+    plan = Plan(kind="walks", plan_id=7, robots=[RobotWalk(k, [ids[0]], [0.0]) for k in range(2)])
+    status = [Status(event="robot_lost", time=5.0, data={"robot": 1}),
+              Status(event="replan", time=5.0, data={"robots": [0], "start_time": 10.0}),
+              Status(event="alive", time=5.0, data={"robot": 5, "plan_id": 0})]
+    common = [
+        '{"type":"visit","schema_version":1,"robot":0,"vertex":0,"arrive": 1' + "0" * 5000 + "}",
+        '{"type":"plan","schema_version":1,"robots":' + "[" * 50000 + "]" * 50000 + "}",
+        '{"type":"status","schema_version":1,"event":"alive","time":NaN,"data":{}}',
+        '{"type":"visit","type":"plan","schema_version":1}',
+        "not json at all \x00\x7f", "[]", "null", '"' + "x" * 100000 + '"',
+    ]
+    absurd_inst = json.dumps({"type": "instance", "schema_version": 1, "document": {
+        "vertices": [{"id": i} for i in range(20000)], "edges": []}})
+    absurd_walk = ('{"type":"plan","schema_version":1,"kind":"walks","robots":[{"robot":0,"walk":['
+                   + ",".join([json.dumps(ids[0])] * 150000) + "]}]}")
+    forged = {topics.VISITS: [visit], topics.PLAN: [plan], topics.STATUS: status, topics.INSTANCE: [], topics.TOKEN: []}
+    out = {}
+    for topic, msgs in forged.items():
+        docs = list(common)
+        for m in msgs:
+            docs += [m.to_json(), mallory.sign_json(m.to_json(), topic)]
+        out[topic] = docs
+    out[topics.INSTANCE].append(absurd_inst)
+    out[topics.PLAN].append(absurd_walk)
+    return out
+
+
+@pytest.mark.timeout(400)
+def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
+    key = write_key(tmp_path / "team.key")
+    out = tmp_path / "demo"
+    exe = Path(sys.executable).parent / "persmon"
+    demo = subprocess.Popen([str(exe), "demo", "--team-key", str(key), "--speed", "40", "--out", str(out),
+                             "--timeout", "300"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=dict(os.environ))
+    inst = load_instance(default_instance_path())
+    docs = hostile_documents(list(inst.ids))
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("sprayer", context=ctx)
+    try:
+        pubs = {t: node.create_publisher(String, t, latched_qos() if t in (topics.PLAN, topics.INSTANCE)
+                                         else stream_qos()) for t in docs}
+        seen: list[str] = []
+        node.create_subscription(String, topics.VISITS, lambda m: seen.append(m.data), stream_qos())
+        sent = 0
+        k = 0
+        t_end = time.monotonic() + 350
+        while demo.poll() is None and time.monotonic() < t_end:
+            for t, ds in docs.items():
+                pubs[t].publish(String(data=ds[k % len(ds)]))
+                sent += 1
+            if seen and k % 5 == 0:  # replay a genuine (signed) visit of the team
+                pubs[topics.VISITS].publish(String(data=seen[(k // 5) % len(seen)]))
+                sent += 1
+            k += 1
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    stdout = demo.communicate(timeout=60)[0]
+    assert demo.returncode == 0, stdout
+    assert sent > 200 and seen, (sent, len(seen))
+    summary = json.loads((out / "summary.json").read_text())
+    pred = evaluate_walk_plan(inst, Plan.from_json(summary["plan"]))
+    obs = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
+    for vid, lat in pred["latency"].items():
+        assert obs[vid] == pytest.approx(lat, abs=1e-6), (vid, stdout)
+    assert summary["latency"]["violations"] == [] and len(summary["plans"]) == 1, stdout
+    assert not [e for e in summary["status"] if e["event"] in ("robot_lost", "replan")], summary["status"]
+    inp = summary["input"]
+    assert inp["errors"] == 0 and inp["refused"] > 100, inp
+    assert inp["auth"]["unsigned"] > 10 and inp["auth"]["forged"] > 10 and inp["auth"]["replayed"] > 0, inp
+    assert "monitor input:" in stdout and "replayed dropped" in stdout
+    logs = {p.name: p.read_text() for p in (out / "logs").glob("*.log")}
+    assert not [n for n, text in logs.items() if "Traceback" in text], [n for n, t in logs.items() if "Traceback" in t]
