@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import time
 import traceback
 from collections.abc import Callable
@@ -106,6 +107,26 @@ def publish_json(node: Node, pub, msg: Message) -> None:
     pub.publish(guard(node).wrap(pub.topic_name, msg))
 
 
+LATCHED_READER_DEPTH = 100
+
+
+def latched_reader(qos):
+    """A reader of a latched topic (transient local, depth 1) keeps ``LATCHED_READER_DEPTH`` samples.
+
+    With depth 1, every sample that arrives before the executor takes the previous one replaces it:
+    a node on the domain publishing junk on /persmon/plan could push the genuine plan out of a
+    starting robot's queue (at matching, every writer's latched sample arrives at once) and the
+    robot would never patrol.  The writers keep depth 1 (late joiners get the last plan only);
+    depth is no part of QoS compatibility."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
+
+    if (isinstance(qos, QoSProfile) and qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            and qos.history == HistoryPolicy.KEEP_LAST and qos.depth < LATCHED_READER_DEPTH):
+        qos = copy.copy(qos)
+        qos.depth = LATCHED_READER_DEPTH
+    return qos
+
+
 def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos) -> object:
     """Subscribe to JSON messages of type ``cls``; whatever arrives, the node survives.
 
@@ -160,7 +181,7 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
             return
         g.count(topic, "accepted")
 
-    sub = node.create_subscription(String, topic, _cb, qos)
+    sub = node.create_subscription(String, topic, _cb, latched_reader(qos))
     sub.persmon_guard = g  # type: ignore[attr-defined]
     return sub
 
