@@ -49,7 +49,8 @@ def cmd_plan_latency(args: argparse.Namespace) -> int:
     inst = _load(args)
     bar = ProgressBar()
     try:
-        res = plan_latency(inst, args.algorithm, robots=args.robots, seed=args.seed, progress=bar)
+        opts = {"time_limit": args.time_limit} if args.algorithm == "exact" else {}
+        res = plan_latency(inst, args.algorithm, robots=args.robots, seed=args.seed, progress=bar, **opts)
     finally:
         bar.close()
     info = {"algorithm": res.algorithm, "robots": res.robots, "runtime_s": round(res.runtime_s, 6),
@@ -150,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=None)
     pl.add_argument("-o", "--output", default=None, help="write the plan JSON here (default: stdout)")
     pl.add_argument("--compact", action="store_true", help="one-line JSON")
+    pl.add_argument("--time-limit", type=float, default=60.0,
+                    help="exact: seconds before returning the best plan and proven bound (default 60)")
     pl.set_defaults(func=cmd_plan_latency)
 
     pm = plan.add_parser("markov", help="Markov-chain patrols maximising detections (chapter 4)")
@@ -183,6 +186,10 @@ def build_parser() -> argparse.ArgumentParser:
     de = sub.add_parser("demo", help="run the default patrol: clock, planner, robots, monitor as processes")
     add_demo_args(de)
     de.set_defaults(func=cmd_demo)
+
+    from .latency.cli_bound import add_parser as add_bound
+
+    add_bound(sub, _add_instance_args, _load)
 
     try:
         from .game.cli import add_parser as add_game

@@ -15,6 +15,7 @@ recursive-greedy       3.4.3                                          :mod:`.gre
 orienteering-greedy    Algorithm 2                                    :mod:`.orienteering_greedy`
 latency-walks          Algorithm 3 (needs ``robots``)                 :mod:`.minmax`
 bicriteria             Proposition 3.5.3                              :mod:`.minmax`
+exact                  fewest robots, shared vertices, certified      :mod:`.exact`
 =====================  ============================================  ===========================
 
 The constraint planners (all but ``latency-walks``) return the fewest robots they find meeting
@@ -47,7 +48,8 @@ from .walks import TimedWalk, latency, minimal_walk, walk_length
 Progress = Callable[[float, str], None]
 PlannerFn = Callable[..., tuple[list[TimedWalk], dict[str, Any]]]
 ALGORITHMS: dict[str, PlannerFn] = {}
-CONSTRAINT_PLANNERS = {"tsp-spacing", "approx", "greedy", "recursive-greedy", "orienteering-greedy", "bicriteria"}
+CONSTRAINT_PLANNERS = {"tsp-spacing", "approx", "greedy", "recursive-greedy", "orienteering-greedy", "bicriteria",
+                       "exact"}
 TOL = 1e-9
 
 
@@ -143,7 +145,23 @@ def _heuristic(fn: Callable[..., tuple[list[TimedWalk], dict]]) -> PlannerFn:
 
 register("greedy")(_heuristic(_greedy))
 register("recursive-greedy")(_heuristic(_recursive_greedy))
-register("orienteering-greedy")(_heuristic(_orienteering_greedy))
+_og = _heuristic(_orienteering_greedy)
+
+
+@register("orienteering-greedy")
+def _orienteering_greedy_shared(inst: Instance, *, robots: int | None = None, seed: int | None = None,
+                                progress: Progress | None = None, shared: bool = True, shared_time: float = 1.0,
+                                **options: Any) -> tuple[list[TimedWalk], dict]:
+    """Algorithm 2, then (``shared``, default) the shared-vertex step of :mod:`.shared`: g walks
+    replaced by g - 1 sharing vertices wherever the model checker finds them within
+    ``shared_time`` seconds (``shared=False``: the partitioned walks of Algorithm 2 alone)."""
+    walks, info = _og(inst, robots=robots, seed=seed, progress=progress, **options)
+    if shared and len(walks) > 1:
+        from .shared import shared_step
+
+        walks, extra = shared_step(inst, walks, time_budget=shared_time, lower=lower_bound(inst))
+        info = dict(info, **extra)
+    return walks, info
 
 
 def add_spare_robots(inst: Instance, walks: list[TimedWalk], robots: int) -> list[TimedWalk]:
@@ -243,3 +261,14 @@ def _bicriteria(inst: Instance, *, robots: int | None = None, seed: int | None =
     """Proposition 3.5.3: fewest robots for which LatencyWalks meets alpha r(v) (reported as relaxation)."""
     D, r = _constrained_closure(inst)
     return bicriteria(D, r, alpha=alpha, r_low=max(1, lower_bound(inst)), safeguard=safeguard, progress=progress)
+
+
+@register("exact")
+def _exact(inst: Instance, *, robots: int | None = None, seed: int | None = None,
+           progress: Progress | None = None, time_limit: float | None = 60.0, backend: str = "model-check",
+           max_period: float | None = None, **_: Any) -> tuple[list[TimedWalk], dict]:
+    """Fewest robots with shared vertices from an integer program, with a proven lower bound (:mod:`.exact`)."""
+    from .exact import exact_walks
+
+    _constrained_closure(inst)
+    return exact_walks(inst, time_limit=time_limit, backend=backend, max_period=max_period, progress=progress)
