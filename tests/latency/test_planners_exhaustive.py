@@ -1,9 +1,10 @@
 """Every chapter 3 constraint planner against the exhaustive optimum on tiny integer instances.
 
 Checks: every returned plan meets every r(v) by the exact evaluator; no planner beats the
-exhaustive optimum; the partitioned planners (one robot per walk, disjoint vertex sets) never beat
-the partitioned optimum; the lower bound never exceeds the optimum; and the partitioned planners
-match the optimum on most instances (rates measured on a fixed set of 60 instances).
+exhaustive optimum and ``exact`` finds it; the partitioned planners (one robot per walk, disjoint
+vertex sets; orienteering-greedy with ``shared=False``) never beat the partitioned optimum; the
+lower bound never exceeds the optimum; and the partitioned planners match the optimum on most
+instances (rates measured on a fixed set of 60 instances).
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from tiny_instances import instance_from_matrix, random_tiny
 from persmon_planner.latency.planners import ALGORITHMS, lower_bound, plan_latency
 from persmon_planner.latency.walks import latency
 
-CONSTRAINT = ["tsp-spacing", "approx", "greedy", "recursive-greedy", "orienteering-greedy", "bicriteria"]
+CONSTRAINT = ["tsp-spacing", "approx", "greedy", "recursive-greedy", "orienteering-greedy", "bicriteria", "exact"]
 PARTITIONED = ["greedy", "recursive-greedy", "orienteering-greedy"]
+PARTITIONED_OPTS = {"orienteering-greedy": {"shared": False}}  # the shared-vertex step is not partitioned
 
 
 VARIANTS = [("orienteering-greedy", {"expire": "path"}), ("orienteering-greedy", {"start": "random"}),
@@ -36,6 +38,14 @@ def solve_all(inst, seed=0):
     return {a: plan_latency(inst, a, seed=seed) for a in CONSTRAINT}
 
 
+def check_partitioned(inst, seed, part):
+    for name in PARTITIONED:
+        plan = plan_latency(inst, name, seed=seed, **PARTITIONED_OPTS.get(name, {}))
+        assert plan.robots >= part, name
+        vs = [set(w.vertices) for w in plan.walks]
+        assert sum(map(len, vs)) == len(set().union(*vs)), "walks share designated vertices"
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10**6), n=st.integers(1, 5), p_free=st.sampled_from([0.0, 0.0, 0.3]))
 def test_plans_feasible_and_never_below_optimum(seed, n, p_free):
@@ -48,14 +58,13 @@ def test_plans_feasible_and_never_below_optimum(seed, n, p_free):
     for name, plan in solve_all(inst, seed).items():
         assert np.all(latency(inst, plan.walks) <= r + 1e-9), name
         assert plan.robots >= opt, name
-        if name in PARTITIONED:
-            assert plan.robots >= part, name
-            vs = [set(w.vertices) for w in plan.walks]
-            assert sum(map(len, vs)) == len(set().union(*vs)), "walks share designated vertices"
+        if name == "exact":
+            assert plan.robots == opt and plan.info["proven_optimal"], plan.info
+    check_partitioned(inst, seed, part)
     for name, opts in VARIANTS:  # the documented alternatives to the defaults obey the same rules
         plan = plan_latency(inst, name, seed=seed, **opts)
         assert np.all(latency(inst, plan.walks) <= r + 1e-9), (name, opts)
-        assert plan.robots >= (part if name in PARTITIONED else opt), (name, opts)
+        assert plan.robots >= (part if name in PARTITIONED and name not in PARTITIONED_OPTS else opt), (name, opts)
 
 
 @settings(max_examples=12, deadline=None)
@@ -70,8 +79,9 @@ def test_directed_plans_feasible_and_never_below_optimum(seed, n):
     for name, plan in solve_all(inst, seed).items():
         assert np.all(latency(inst, plan.walks) <= r + 1e-9), name
         assert plan.robots >= opt, name
-        if name in PARTITIONED:
-            assert plan.robots >= part, name
+    assert plan_latency(inst, "exact").robots == opt
+    for name in PARTITIONED:
+        assert plan_latency(inst, name, seed=seed, **PARTITIONED_OPTS.get(name, {})).robots >= part, name
 
 
 def match_rates(count=60):
@@ -89,10 +99,12 @@ def match_rates(count=60):
 
 def test_partitioned_planners_match_optimum_on_most():
     rates = match_rates()
-    # measured on these 60: orienteering-greedy 0.90, recursive-greedy 0.90, greedy 0.83,
-    # bicriteria 0.65, approx 0.53, tsp-spacing 0.53
+    # measured on these 60: exact 1.00, orienteering-greedy 1.00 (0.95 with shared=False),
+    # recursive-greedy 0.90, greedy 0.83, bicriteria 0.65, approx 0.53, tsp-spacing 0.53
     for name in PARTITIONED:
         assert rates[name] >= 0.75, rates
+    assert rates["orienteering-greedy"] >= 0.98, rates  # issue 13: with the shared-vertex step
+    assert rates["exact"] == 1.0, rates
     assert rates["orienteering-greedy"] >= rates["greedy"], rates
 
 
@@ -100,7 +112,10 @@ def test_example_341_partitioned_planners_need_four():
     L, r = example_341()
     inst = instance_from_matrix(L, r)
     for name in PARTITIONED:
-        assert plan_latency(inst, name, seed=1).robots == 4, name
+        assert plan_latency(inst, name, seed=1, **PARTITIONED_OPTS.get(name, {})).robots == 4, name
+    # the shared-vertex step finds the thesis' 3 shared walks
+    plan = plan_latency(inst, "orienteering-greedy", seed=1)
+    assert plan.robots == 3 and plan.info["shared_saved"] == 1
     assert plan_latency(inst, "approx").robots >= 4  # cycles of Algorithm 1 are partitioned too
 
 
