@@ -30,6 +30,7 @@ from persmon_planner.instance.generate import draw_latency_constraints, random_k
 from persmon_planner.instance.io import load_instance  # noqa: E402
 from persmon_planner.latency import orienteering_greedy as og_module  # noqa: E402
 from persmon_planner.latency.approx import spaced  # noqa: E402
+from persmon_planner.latency.bounds import lower_bound_report  # noqa: E402
 from persmon_planner.latency.minmax import latency_walks  # noqa: E402
 from persmon_planner.latency.planners import lower_bound, plan_latency  # noqa: E402
 from persmon_planner.latency.walks import latency  # noqa: E402
@@ -285,13 +286,92 @@ def orienteering_study(n: int, per: int, sizes: list[int]) -> str:
     return "\n".join(lines)
 
 
+def gap_study(ns_exact: list[int], ns_bound: list[int], per: int, exact_limit: float, bound_limit: float) -> str:
+    """Issue 13: exact (n <= its reach) and the bound of `persmon bound` beside every planner.
+
+    Per instance: every planner's robots, ``exact`` with ``exact_limit`` seconds (only for n in
+    ``ns_exact``) and the lower bound with ``bound_limit`` seconds.  Gaps: mean robots / optimum
+    over the instances exact proved, and mean robots / bound.
+    """
+    rows = []
+    ns = sorted(set(ns_exact) | set(ns_bound))
+    total = sum(per for _ in ns)
+    done = 0
+    for n in ns:
+        for s in range(per):
+            seed = 1000 * n + s
+            inst = draw_latency_constraints(random_knn_instance(n, seed=seed), seed=seed)
+            rep = lower_bound_report(inst, time_limit=bound_limit)
+            row = {"n": n, "bound": rep["lower_bound"], "bound_method": rep["method"], "bound_s": rep["runtime_s"]}
+            for name in PLANNERS:
+                row[name] = plan_latency(inst, name, seed=seed).robots
+            if n in ns_exact:
+                ex = plan_latency(inst, "exact", time_limit=exact_limit)
+                row.update(exact=ex.robots, proven=bool(ex.info["proven_optimal"]), exact_s=ex.runtime_s,
+                           exact_lb=ex.info["lower_bound_proven"])
+                row["bound"] = max(row["bound"], row["exact_lb"])
+            rows.append(row)
+            done += 1
+            bar(done, total, f"gap n={n} instance {s}")
+    cols = PLANNERS
+    out = ["| n | exact: mean robots (proven / instances, median s) | bound: mean (median s) | "
+           + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
+    for n in ns:
+        rs = [r for r in rows if r["n"] == n]
+        b = np.array([r["bound"] for r in rs], dtype=float)
+        ex = "-"
+        if n in ns_exact:
+            e = np.array([r["exact"] for r in rs], dtype=float)
+            pv = [r for r in rs if r["proven"]]
+            ex = f"{e.mean():.1f} ({len(pv)}/{len(rs)}, {np.median([r['exact_s'] for r in rs]):.2f} s)"
+        cells = []
+        for p in cols:
+            v = np.array([r[p] for r in rs], dtype=float)
+            c = f"{v.mean():.1f}; /bound {np.mean(v / np.maximum(b, 1)):.2f}"
+            if n in ns_exact:
+                pv = [r for r in rs if r["proven"]]
+                if pv:
+                    c += f"; /opt {np.mean([r[p] / r['exact'] for r in pv]):.2f}"
+            cells.append(c)
+        out.append(f"| {n} | {ex} | {b.mean():.1f} ({np.median([r['bound_s'] for r in rs]):.2f} s) | "
+                   + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def exact_reach(ns: list[int], per: int, limit: float) -> str:
+    """How far exact gets in ``limit`` seconds: proven-optimal count and runtime per n."""
+    lines = ["| n | proven optimal | median s | max s | robots - proven bound (mean) |", "|---|---|---|---|---|"]
+    for n in ns:
+        res = []
+        for s in range(per):
+            seed = 1000 * n + s
+            inst = draw_latency_constraints(random_knn_instance(n, seed=seed), seed=seed)
+            ex = plan_latency(inst, "exact", time_limit=limit)
+            res.append((ex.info["proven_optimal"], ex.runtime_s, ex.robots - ex.info["lower_bound_proven"]))
+        a = np.array(res, dtype=float)
+        lines.append(f"| {n} | {int(a[:, 0].sum())}/{per} | {np.median(a[:, 1]):.2f} | {a[:, 1].max():.2f} | "
+                     f"{a[:, 2].mean():.2f} |")
+        bar(ns.index(n) + 1, len(ns), f"reach n={n}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="n = 10, 30, 50 with 3 instances; small maps")
     ap.add_argument("--no-maps", action="store_true")
     ap.add_argument("--no-orienteering", action="store_true")
+    ap.add_argument("--gap", action="store_true", help="only the optimality-gap study of issue 13 (exact, bound)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
+    if args.gap:
+        per = 3 if args.quick else 10
+        nb = [20, 50] if args.quick else [20, 40, 60, 80, 100]
+        print(f"## Optimality gap: exact and bound beside every planner ({per} per n)\n")
+        print(gap_study([6, 8, 10], nb, per, 10.0, 5.0))
+        print("\n## Reach of exact in 60 s\n")
+        print(exact_reach([10, 12, 14] if args.quick else [10, 12, 14, 16], 2 if args.quick else 3, 60.0))
+        print(f"\nTotal {time.perf_counter() - t0:.0f} s")
+        return 0
     ns, per = ([10, 30, 50], 3) if args.quick else (list(range(10, 101, 10)), 10)
     log("random instances (3.6.1 protocol)")
     res = random_protocol(ns, per)

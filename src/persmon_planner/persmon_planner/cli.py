@@ -49,7 +49,7 @@ def cmd_plan_latency(args: argparse.Namespace) -> int:
     inst = _load(args)
     bar = ProgressBar()
     try:
-        opts = {"time_limit": args.time_limit} if args.algorithm == "exact" else {}
+        opts = {"time_limit": args.time_limit, "backend": args.backend} if args.algorithm == "exact" else {}
         res = plan_latency(inst, args.algorithm, robots=args.robots, seed=args.seed, progress=bar, **opts)
     finally:
         bar.close()
@@ -153,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--compact", action="store_true", help="one-line JSON")
     pl.add_argument("--time-limit", type=float, default=60.0,
                     help="exact: seconds before returning the best plan and proven bound (default 60)")
+    pl.add_argument("--backend", default="model-check", choices=["model-check", "highs", "cp-sat"],
+                    help="exact: our model checker (default) or a time-expanded integer program")
     pl.set_defaults(func=cmd_plan_latency)
 
     pm = plan.add_parser("markov", help="Markov-chain patrols maximising detections (chapter 4)")

@@ -177,7 +177,10 @@ def solve(prog: Program, *, time_limit: float | None = None, backend: str = "hig
 
 
 def _solve_cpsat(prog: Program, time_limit: float | None, stop_at: float | None, t0: float) -> Solution:
-    from ortools.sat.python import cp_model
+    try:
+        from ortools.sat.python import cp_model
+    except ImportError as exc:
+        raise ValueError("backend: 'cp-sat' needs OR-Tools (pip install ortools)") from exc
 
     m = cp_model.CpModel()
     ub = np.where(np.isfinite(prog.ub), prog.ub, 10**6).astype(int)
