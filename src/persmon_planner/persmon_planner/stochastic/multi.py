@@ -7,7 +7,12 @@ One robot's chain is improved at a time with Algorithm 5 while the others are fi
   enter through the modified duration measure ``prod_{k != r} (1 - D_k(j, L)) g_j(dL)``
   (:func:`~.objective.others_measure`); for fixed durations this is exactly the thesis'
   ``phi~_j = phi_j prod_{k != r} miss_k(j)``.
-* ``adversarial-time`` (f2) and ``adversarial-vertex`` (f3): ``phi~_j = phi_j prod_{k != r} max_e S_k(e, j)``.
+* ``adversarial-time`` (f2) and ``adversarial-vertex`` (f3): the thesis' ``phi~_j = phi_j prod_{k != r}
+  max_e S_k(e, j)`` is the printed eq. 4.17, which over-estimates f2/f3 for random durations (third
+  correction in :mod:`.objective`).  The others enter instead through the set, per vertex, of their
+  joint escape curves weighted by the duration, ``p_j(u) prod_{k != r} P(T_k > u)`` over their joint
+  states (Pareto-pruned, :func:`~.objective.others_escape_sets`); robot r's team value is then the
+  corrected f2/f3 exactly (:func:`~.objective.miss_given_others`).
 
 The team objective never decreases (each step is an ascent step on it).  The ascent stops when a
 full round over the robots improves nothing (by more than ``tol``) or after ``max_rounds``.
@@ -25,13 +30,13 @@ from .direct_search import DirectSearchResult, direct_search
 from .model import MarkovPolicy, StochasticModel
 from .objective import (
     ChainError,
-    adversarial_edge_detection,
     detection_curve,
     hitting_pmf,
     miss_given_measure,
+    miss_given_others,
+    others_escape_sets,
     others_measure,
     robot_curves,
-    team_miss,
     time_stationary,
 )
 
@@ -68,7 +73,7 @@ class RobotObjective:
             self.nu = others_measure(model, robot_curves(model, others))
             self.const_random = float(w[outside] @ (1.0 - self.nu[outside, :, 0].sum(axis=1)))
         if objective != "random":
-            self.omega = team_miss(model, others, "adversarial") if others else np.ones(model.n)
+            self.escape_sets = others_escape_sets(model, others)  # (n, K, T+1)
             self.outside = outside
 
     def parts(self, P: np.ndarray) -> tuple[float, float]:
@@ -83,10 +88,7 @@ class RobotObjective:
             f_val = self.const_random + float(sp.weight @ (1.0 - miss))
         if self.objective == "random":
             return f_val, f_val
-        used = pi_hat[sp.src] * sp.values(P) > 1e-12
-        det = adversarial_edge_detection(sp, P, A=A)[used].min(axis=0)
-        team = self.omega.copy()
-        team[sp.vs] *= 1.0 - det
+        team = miss_given_others(sp, P, self.escape_sets, A=A, pi_hat=pi_hat)
         if self.objective == "adversarial-time":
             val = float(model.weight @ (1.0 - team))
         else:
