@@ -307,3 +307,27 @@ def test_phased_search_equals_default_on_aperiodic_chains():
         inst, model, pols = _case(m, kind, s)
         np.testing.assert_allclose(ob.adversarial_team_miss(model, pols, starts=[p.vertices[0] for p in pols]),
                                    ob.team_miss(model, pols, "adversarial"), atol=1e-12)
+
+
+# --------------------------------------------------------------------------- the planners' objective
+def test_planners_optimise_the_corrected_f2_f3():
+    """Observation 4.6.1's one-robot objective (the 4.6.2 ascent and the token ring's re-optimisation) and
+    the local objective (Algorithm 6's local moves, the re-assignment after a robot loss) give the corrected
+    f2 / f3, on an instance where the printed product differs."""
+    from persmon_planner.stochastic.multi import RobotObjective
+
+    inst, model, pols = _case(3, "uniform", 1)
+    ev = ob.evaluate(model, pols)
+    old = ob.team_miss_thesis_product(model, pols)
+    assert float(model.weight @ (1 - old)) > ev["f2"] + 1e-3  # the correction matters here
+    assert ob.local_objective(model, pols, range(model.n), "adversarial-time") == pytest.approx(ev["f2"], abs=1e-12)
+    assert ob.local_objective(model, pols, range(model.n), "adversarial-vertex") == pytest.approx(ev["f3"], abs=1e-12)
+    sub = [0, 2]
+    miss = ob.team_miss(model, pols, "adversarial")
+    assert ob.local_objective(model, pols, sub, "adversarial-time") == pytest.approx(
+        float(model.weight[sub] @ (1 - miss[sub])), abs=1e-12)
+    for r in range(3):
+        others = pols[:r] + pols[r + 1:]
+        for objective, key in (("adversarial-time", "f2"), ("adversarial-vertex", "f3")):
+            val = RobotObjective(model, pols[r].vertices, others, objective)(pols[r].matrix)
+            assert val == pytest.approx(ev[key], abs=1e-12), (r, objective)

@@ -41,9 +41,8 @@ Third correction (eqs. 4.15-4.18, f2 and f3, for m >= 2 robots)
 The adversary of 4.8 watches the team and strikes at the vertex ``j`` (drawn by psi for f2,
 chosen for f3) at the instant that maximises its chance of escaping.  Eq. 4.17 multiplies each
 robot's worst case, ``prod_r max_e S_r(e, j)``, with ``S_r`` already averaged over the duration.
-Two things are wrong with that product for m >= 2, and the first is the cause of the 10-30 %
-over-estimate of f2 and f3 found against a simulated adversary (``tests/stochastic/test_adversary_mc.py``):
-
+For m >= 2 that product over-estimates f2 by 10-30 % and f3 by up to 25 % with uniform or pmf
+durations, against a simulated adversary (``tests/stochastic/test_adversary_mc.py``).
 The cause is the duration: ``L_j`` is drawn once and is common to every robot (the reason of the
 second correction).  Given the joint state the robots' futures are independent, but their misses
 are not: ``P[escape | joint state] = E_L[prod_r P(T_r > L)]``, which is ``>=`` the product of the
@@ -60,9 +59,10 @@ edge ``(h, i)``, which it entered at ``t - k`` (``0 <= k < l_hi``); its future d
 ``(i, rho = l_hi - k)``: it first reaches ``j`` at ``t + T_r``, ``T_r = rho + tau_ij``
 (``tau_jj = 0``).  An event started then (at ``t+``, the instant after the commitments, "as soon
 as the robot commits", 4.8.1) is missed iff ``T_r > L`` for every r, i.e. ``T_r > floor(L)``.
-Striking at ``t + s``, ``0 < s < 1``, only shortens every ``T_r`` by ``s``, so integer instants are
-the adversary's best, and given the edge, ``k = 0`` (``rho = l_e``) is (``P(T_r > u)`` grows
-with ``rho``).  Hence
+Striking at ``t + s``, ``0 < s < 1``, only shortens every ``T_r`` by ``s``, so the instants just
+after integer times are the adversary's best (its sup over ``t + s``, ``s -> 0+``; with the closed
+detection window an atom of ``L`` at an integer makes this a limit, the value being the same), and
+given the edge, ``k = 0`` (``rho = l_e``) is best (``P(T_r > u)`` grows with ``rho``).  Hence
 
     P[not observed at j] = max over joint states of sum_u p_j(u) prod_r G_r(i_r, rho_r; j, u),
     G_r(i, rho; j, u) = P(rho + tau_ij > u),   p_j(u) = P(u <= L_j < u + 1).
@@ -76,8 +76,8 @@ For one robot this is ``max_e S(e, j)`` (4.15, corrected); for fixed durations i
 
 **Which joint states the adversary can wait for.**  Each robot's chain has one closed class,
 and it uses the edges ``e`` with ``q(e) > 0``; the product of the robots' (expanded, Lemma 4.3.4)
-chains has period classes: if robot r's chain has period ``d_r`` (``d_r = 1`` as soon as it stays
-anywhere with positive probability), the joint states split into ``prod d_r / lcm(d_r)`` closed
+chains has period classes: if robot r's chain has period ``d_r`` (:func:`chain_phases`; ``d_r = 1``
+as soon as it uses a one-unit stay), the joint states split into ``prod d_r / lcm(d_r)`` closed
 classes, and the team stays in the one fixed by its initial phases.  Within that class every joint
 state recurs (a.s., infinitely often), so the adversary's sup is a max and it is attained by
 waiting.  The default (``starts=None``) takes the max over *all* products of used edges: exact
