@@ -70,7 +70,8 @@ given the edge, ``k = 0`` (``rho = l_e``) is best (``P(T_r > u)`` grows with ``r
 **What the adversary observes**: every robot's position and committed edge (the whole team; a
 first-order chain's past adds nothing).  An adversary watching only one robot would face the others
 at their time-stationary positions (``q(e)``, uniform on the edge), and its escape would lie between
-f's and this one; 4.8 speaks of the patrolling team, and this worst case is the one computed.  The maximum is exact: per vertex the per-robot curves
+f's and this one; 4.8 speaks of the patrolling team, and this worst case is the one computed.
+The maximum is exact: per vertex the per-robot curves
 ``G_r`` (one per used edge, on the duration's support) are multiplied robot by robot, keeping only
 the curves not dominated pointwise by another (``_pareto``; domination is preserved by the later
 products, all factors being >= 0), so the maximum is found without enumerating every joint state.
