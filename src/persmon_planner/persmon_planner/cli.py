@@ -47,6 +47,10 @@ def cmd_plan_latency(args: argparse.Namespace) -> int:
     from .plans import walks_to_plan
 
     inst = _load(args)
+    if args.risk is not None:
+        return _plan_latency_risk(args, inst)
+    if args.speed_cv is not None:
+        raise ValueError("--speed-cv: only with --risk (persmon evaluate --speed-cv measures a plan)")
     bar = ProgressBar()
     try:
         res = plan_latency(inst, args.algorithm, robots=args.robots, seed=args.seed, progress=bar)
@@ -58,6 +62,35 @@ def cmd_plan_latency(args: argparse.Namespace) -> int:
     _write(plan.to_json() if args.compact else json.dumps(plan.to_dict(), indent=1), args.output)
     print(f"{res.algorithm}: {res.robots} robots, max latency {res.info['max_latency']:g}, "
           f"{res.runtime_s:.3f} s", file=sys.stderr)
+    return 0
+
+
+def _noise(args: argparse.Namespace):
+    from .latency.robustness import NoiseModel
+
+    if (args.stop_rate > 0) != (args.stop_mean > 0):
+        raise ValueError("--stop-rate/--stop-mean: give both (halts need a rate and a mean duration)")
+    return NoiseModel(args.speed_cv or 0.0, args.stop_rate, args.stop_mean)
+
+
+def _plan_latency_risk(args: argparse.Namespace, inst) -> int:
+    """``--risk EPS``: plan on inflated lengths, the inflation chosen by the Monte Carlo (latency.robustness)."""
+    from .latency.robustness import plan_latency_robust
+    from .plans import walks_to_plan
+
+    if args.speed_cv is None:
+        raise ValueError("--risk: needs --speed-cv (the noise model the risk is measured under)")
+    rp = plan_latency_robust(inst, args.algorithm, _noise(args), args.risk, robots=args.robots, seed=args.seed,
+                             runs=args.runs, mc_seed=args.mc_seed)
+    rb = rp.robustness
+    info = {"algorithm": args.algorithm, "robots": rp.robots, "robots_nominal": rp.robots_nominal,
+            "inflation": rp.inflation, "risk": args.risk, "speed_cv": rb["speed_cv"], "stop_rate": rb["stop_rate"],
+            "stop_mean": rb["stop_mean"], "max_violation_probability": rb["max_violation_probability"]}
+    plan = walks_to_plan(inst, rp.walks, info=info)
+    _write(plan.to_json() if args.compact else json.dumps(plan.to_dict(), indent=1), args.output)
+    print(f"{args.algorithm} --risk {args.risk:g} at speed_cv {rb['speed_cv']:g}: inflation {rp.inflation:g}, "
+          f"{rp.robots} robots ({rp.robots - rp.robots_nominal:+d} against the plan for exact travel), "
+          f"max violation probability {rb['max_violation_probability']:.4f} ({rb['runs']} runs)", file=sys.stderr)
     return 0
 
 
@@ -105,7 +138,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if not p.is_file():
         raise InstanceError(f"plan file {str(p)!r}: not found")
     plan = Plan.from_json(p.read_text())
-    print(json.dumps(evaluate(inst, plan), indent=1, default=float))
+    out = evaluate(inst, plan)
+    if args.speed_cv is not None:
+        if plan.kind != "walks":
+            raise ValueError("--speed-cv: the travel-noise Monte Carlo is for walk plans")
+        from .latency.robustness import evaluate_robustness
+        from .plans import plan_to_walks
+
+        out["robustness"] = evaluate_robustness(inst, list(plan_to_walks(inst, plan).values()), _noise(args),
+                                                runs=args.runs, seed=args.seed, horizon=args.horizon)
+    elif args.stop_rate or args.stop_mean:
+        raise ValueError("--stop-rate/--stop-mean: only with --speed-cv")
+    print(json.dumps(out, indent=1, default=float))
     return 0
 
 
@@ -136,6 +180,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(args)
 
 
+def _add_noise_args(g) -> None:
+    g.add_argument("--speed-cv", type=float, default=None, metavar="CV",
+                   help="travel time of an edge: length x X, X log-normal with mean 1 and this CV")
+    g.add_argument("--stop-rate", type=float, default=0.0, metavar="R", help="halts per sim s while moving")
+    g.add_argument("--stop-mean", type=float, default=0.0, metavar="M", help="mean halt (exponential), sim s")
+    g.add_argument("--runs", type=int, default=1000, metavar="N", help="Monte Carlo runs")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="persmon", description="Multi-robot persistent monitoring (plan, evaluate, run).")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -150,6 +202,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=None)
     pl.add_argument("-o", "--output", default=None, help="write the plan JSON here (default: stdout)")
     pl.add_argument("--compact", action="store_true", help="one-line JSON")
+    rk = pl.add_argument_group("planning for noisy travel (latency.robustness)")
+    rk.add_argument("--risk", type=float, default=None, metavar="EPS",
+                    help="violation probability allowed at every vertex under --speed-cv (inflated-length plan)")
+    _add_noise_args(rk)
+    rk.add_argument("--mc-seed", type=int, default=0, help="seed of the Monte Carlo that picks the inflation")
     pl.set_defaults(func=cmd_plan_latency)
 
     pm = plan.add_parser("markov", help="Markov-chain patrols maximising detections (chapter 4)")
@@ -167,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="exact latencies (walks) or objectives (markov) of a plan")
     _add_instance_args(ev)
     ev.add_argument("plan", help="plan JSON written by `persmon plan`")
+    en = ev.add_argument_group("noisy travel with schedule keeping (walk plans; adds 'robustness')")
+    _add_noise_args(en)
+    en.add_argument("--seed", type=int, default=0, help="Monte Carlo seed")
+    en.add_argument("--horizon", type=float, default=None, help="sim s per run (default: 20 x the longest period)")
     ev.set_defaults(func=cmd_evaluate)
 
     ge = sub.add_parser("generate", help="random instances as the thesis builds them")

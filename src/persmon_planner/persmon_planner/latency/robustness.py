@@ -1,0 +1,294 @@
+"""Walk plans under noisy travel with schedule keeping (beyond the thesis, which assumes exact times).
+
+The noise model (the one ``persmon_robot base_sim`` with ``engine:=kinematic`` implements):
+
+* each traversal of an edge of nominal length ``l`` (the instance's folded length, stays included;
+  the plan's timeline has robots at unit speed, so ``l`` is also the planned travel time) takes
+  moving time ``l X`` with ``X`` log-normal, mean 1, coefficient of variation ``speed_cv``,
+  independent per traversal (``sigma^2 = ln(1 + cv^2)``, ``mu = -sigma^2 / 2``);
+* while moving, the base halts at the events of a Poisson process of rate ``stop_rate`` per sim s,
+  each halt lasting Exp(mean ``stop_mean``): the traversal's total time is ``l X`` plus a sum of
+  ``Poisson(stop_rate l X)`` such halts.
+
+Schedule keeping: every robot is on schedule at time 0 (where its walk puts it; a robot that is
+mid-edge then travels the rest of the edge, noise applied to that remaining length); it leaves each
+visit at ``max(actual arrival, planned departure)``.  With ``E_i`` the lateness at departure ``i``
+and ``Z_i`` = actual minus planned time between departures ``i`` and ``i+1``, ``E_{i+1} =
+max(0, E_i + Z_i)`` (a Lindley recursion), solved for all runs at once by cumulative sums:
+``E_i = S_i - min_{k<=i} S_k`` with ``S_i = sum_{m<i} Z_m`` and ``S_0 = 0``.
+
+``violation_probability[v]``: over all runs, the fraction of the gaps between consecutive visits
+to ``v`` that exceed r(v), counting the visits whose arrival lies in ``[0, H]`` (a gap is the next
+arrival minus the latest departure so far, as in Definition 3.2.1).  Vertices with no such gap
+(never, or only once, visited in ``[0, H]``) get ``None``; a vertex with a stationary robot has no gap.
+
+:func:`plan_latency_robust` makes a plan meeting a risk bound: it plans on lengths inflated by
+``1 + delta`` and turns the spare time into holds at the end of each edge (:func:`slack_walks`),
+choosing the smallest ``delta`` of a grid whose Monte Carlo violation probability is at most the risk.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ..instance.durations import InstanceError
+from ..instance.model import Instance
+from .walks import TimedWalk, expand, latency, visits_in
+
+INFLATIONS = (0.0, 0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.25, 1.5, 2.0)
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Travel-time noise: ``speed_cv`` (log-normal X, mean 1), ``stop_rate`` (per sim s moving), ``stop_mean``."""
+
+    speed_cv: float = 0.0
+    stop_rate: float = 0.0
+    stop_mean: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("speed_cv", "stop_rate", "stop_mean"):
+            val = getattr(self, name)
+            if not np.isfinite(val) or val < 0:
+                raise ValueError(f"{name}: must be a finite number >= 0, got {val!r}")
+
+    @property
+    def lognormal(self) -> tuple[float, float]:
+        """(mu, sigma) of ln X, so that E[X] = 1 and sd(X) = speed_cv."""
+        s2 = float(np.log1p(self.speed_cv ** 2))
+        return -s2 / 2, float(np.sqrt(s2))
+
+    def traversal(self, rng: np.random.Generator, length: np.ndarray | float) -> np.ndarray:
+        """Total times (moving plus halts) of traversals of nominal ``length`` (any shape)."""
+        length = np.asarray(length, dtype=float)
+        if self.speed_cv > 0:
+            mu, sigma = self.lognormal
+            move = length * rng.lognormal(mu, sigma, size=length.shape)
+        else:
+            move = length.copy()
+        if self.stop_rate > 0 and self.stop_mean > 0:
+            k = rng.poisson(self.stop_rate * move)
+            move = move + rng.gamma(k, self.stop_mean)  # a sum of k exponentials; shape 0 gives 0
+        return move
+
+
+@dataclass
+class RobotStream:
+    """A robot's planned items from time 0: item 0 is the hold it is in at time 0 (``visit0``) or a
+    virtual departure at time 0 on the edge it is crossing; items 1.. are its planned visits."""
+
+    vertex: np.ndarray  # item 0: the held vertex, or -1
+    p_arr: np.ndarray
+    p_dep: np.ndarray
+    stationary: bool = False
+
+
+def planned_stream(inst: Instance, walk: TimedWalk, horizon: float) -> RobotStream:
+    """The planned items of ``walk`` needed to cover arrivals in ``[0, horizon]`` (see RobotStream)."""
+    sched = expand(inst, walk)
+    if sched.period <= 0:
+        return RobotStream(sched.vertex[:1].copy(), np.zeros(1), np.full(1, np.inf), stationary=True)
+    T = sched.period
+    v, a, d = visits_in(sched, -T - 1e-9, horizon + T)
+    k0 = int(np.searchsorted(a, 0.0, side="right")) - 1  # last planned arrival <= 0
+    if d[k0] >= 0:  # holding at time 0
+        ver, pa, pd = v[k0:], a[k0:], d[k0:]
+    else:  # mid-edge: a virtual departure at time 0
+        ver = np.r_[-1, v[k0 + 1:]]
+        pa, pd = np.r_[0.0, a[k0 + 1:]], np.r_[0.0, d[k0 + 1:]]
+    # actual arrival of item i+1 >= planned arrival of item i: one item past the horizon suffices
+    last = int(np.searchsorted(pa, horizon, side="right"))
+    return RobotStream(ver[:last + 1].astype(int), pa[:last + 1], pd[:last + 1])
+
+
+def simulate_streams(streams: list[RobotStream], noise: NoiseModel, runs: int,
+                     rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Actual (arrive, depart) of every item of every robot, shape ``(runs, items)`` each.
+
+    Item 0's arrival is its planned one (on schedule at time 0); the virtual item has arrival 0.
+    """
+    out = []
+    for s in streams:
+        if s.stationary or len(s.p_arr) == 1:
+            out.append((np.broadcast_to(s.p_arr, (runs, len(s.p_arr))).copy(),
+                        np.broadcast_to(s.p_dep, (runs, len(s.p_dep))).copy()))
+            continue
+        length = s.p_arr[1:] - s.p_dep[:-1]  # planned travel = nominal length at unit speed
+        tau = noise.traversal(rng, np.broadcast_to(length, (runs, len(length))))
+        Z = tau - np.diff(s.p_dep)[None, :]
+        S = np.concatenate([np.zeros((runs, 1)), np.cumsum(Z, axis=1)], axis=1)
+        E = S - np.minimum.accumulate(S, axis=1)  # Lindley: lateness at each departure
+        dep = s.p_dep[None, :] + E
+        arr = np.empty_like(dep)
+        arr[:, 0] = s.p_arr[0]
+        arr[:, 1:] = dep[:, :-1] + tau
+        out.append((arr, dep))
+    return out
+
+
+def _quantiles(g: np.ndarray) -> dict[str, float] | None:
+    if g.size == 0:
+        return None
+    q = np.quantile(g, [0.5, 0.95, 0.99])
+    return {"p50": float(q[0]), "p95": float(q[1]), "p99": float(q[2]), "max": float(g.max())}
+
+
+def gaps_per_vertex(inst: Instance, streams: list[RobotStream], sims: list[tuple[np.ndarray, np.ndarray]],
+                    horizon: float) -> dict[int, np.ndarray | None]:
+    """Per vertex, all gaps (runs x gaps, NaN where absent) between consecutive visits with arrival in
+    ``[0, horizon]``; None for a vertex a stationary robot holds."""
+    out: dict[int, np.ndarray | None] = {}
+    held = {int(s.vertex[0]) for s in streams if s.stationary}
+    for v in range(inst.n):
+        if v in held:
+            out[v] = None
+            continue
+        A, D = [], []
+        for s, (arr, dep) in zip(streams, sims):
+            cols = np.nonzero(s.vertex == v)[0]
+            if cols.size:
+                A.append(arr[:, cols])
+                D.append(dep[:, cols])
+        if not A:
+            out[v] = np.empty((0, 0))
+            continue
+        a, d = np.concatenate(A, axis=1), np.concatenate(D, axis=1)
+        ok = (a >= 0) & (a <= horizon)
+        a = np.where(ok, a, np.inf)
+        order = np.argsort(a, axis=1, kind="stable")
+        a = np.take_along_axis(a, order, axis=1)
+        d = np.take_along_axis(np.where(ok, d, -np.inf), order, axis=1)
+        cm = np.maximum.accumulate(d, axis=1)
+        g = a[:, 1:] - cm[:, :-1]
+        out[v] = np.where(np.isfinite(a[:, 1:]), g, np.nan)
+    return out
+
+
+def evaluate_robustness(inst: Instance, walks: list[TimedWalk], noise: NoiseModel, *, runs: int = 1000,
+                        seed: int | None = 0, horizon: float | None = None) -> dict[str, Any]:
+    """Monte Carlo of ``walks`` under ``noise`` with schedule keeping: the ``robustness`` report."""
+    if runs < 1:
+        raise ValueError(f"runs: must be >= 1, got {runs}")
+    t0 = time.perf_counter()
+    periods = [expand(inst, w).period for w in walks]
+    if horizon is None:
+        horizon = 20.0 * max(periods + [0.0])
+    if not np.isfinite(horizon) or horizon < 0:
+        raise ValueError(f"horizon: must be a finite number >= 0, got {horizon!r}")
+    rng = np.random.default_rng(seed)
+    streams = [planned_stream(inst, w, horizon) for w in walks]
+    sims = simulate_streams(streams, noise, runs, rng)
+    gaps = gaps_per_vertex(inst, streams, sims, horizon)
+    prob: dict[str, float | None] = {}
+    quant: dict[str, dict[str, float] | None] = {}
+    for v in range(inst.n):
+        vid = str(inst.ids[v])
+        g = gaps[v]
+        if g is None:
+            prob[vid], quant[vid] = 0.0, {"p50": 0.0, "p95": 0.0, "p99": 0.0, "max": 0.0}
+            continue
+        flat = g[np.isfinite(g)]
+        if flat.size == 0:
+            prob[vid], quant[vid] = None, None
+            continue
+        prob[vid] = float(np.mean(flat > inst.r[v] + 1e-9))
+        quant[vid] = _quantiles(flat)
+    vals = [p for p in prob.values() if p is not None]
+    return {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean,
+            "runs": int(runs), "seed": seed, "horizon": float(horizon),
+            "violation_probability": prob, "max_violation_probability": max(vals) if vals else None,
+            "latency_quantiles": quant, "runtime_s": round(time.perf_counter() - t0, 4)}
+
+
+# ---------------------------------------------------------------------------- planning under a risk bound
+def inflate_instance(inst: Instance, delta: float) -> Instance:
+    """Every edge length and stay times ``1 + delta``; r(v) (folded) unchanged."""
+    if delta < 0:
+        raise ValueError(f"inflation: must be >= 0, got {delta}")
+    f = 1.0 + delta
+    verts = []
+    for k, v in enumerate(inst.vertices):
+        lat = None if v.latency is None else v.latency - delta * v.stay
+        if lat is not None and lat <= 0:
+            raise InstanceError(f"vertices[{k}].latency: r(v) {v.latency} cannot absorb the stay inflated by {f:g}")
+        verts.append(replace(v, stay=v.stay * f, latency=lat))
+    edges = [replace(e, length=e.length * f) for e in inst.edges]
+    return Instance(verts, edges, directed=inst.directed, name=inst.name, meta=dict(inst.meta))
+
+
+def slack_walks(inst: Instance, inflated: Instance, walks: list[TimedWalk], delta: float) -> list[TimedWalk]:
+    """Walks planned on ``inflated`` (lengths x (1+delta)) as walks on ``inst`` with the spare time as holds.
+
+    Each walk is written out edge by edge (its expanded vertex sequence) and the edge's spare time
+    ``delta l`` becomes a hold at its end, so the robot arrives ``delta l`` before the inflated
+    schedule's arrival and departs exactly when it departs.  Departures are unchanged and
+    arrivals earlier, so every gap shrinks: the latency on ``inst`` is at most the one on
+    ``inflated`` (checked).  The period is unchanged; the phase moves by the last edge's slack.
+    """
+    if delta == 0:
+        return list(walks)
+    D = inst.distance
+    out = []
+    for w in walks:
+        s = expand(inflated, w)
+        m = len(s.vertex)
+        if m == 1 or s.period <= 0:
+            out.append(w)
+            continue
+        v = s.vertex.tolist()
+        ln = np.array([D[v[k], v[(k + 1) % m]] for k in range(m)])
+        holds = (s.depart - s.arrive) + delta * np.roll(ln, 1)
+        out.append(TimedWalk(v, holds.tolist(), float((w.phase + delta * ln[-1]) % s.period)))
+    return out
+
+
+@dataclass
+class RobustPlan:
+    walks: list[TimedWalk]
+    inflation: float
+    robots: int
+    robots_nominal: int
+    robustness: dict[str, Any]
+    tried: list[dict[str, Any]]
+
+
+def plan_latency_robust(inst: Instance, algorithm: str, noise: NoiseModel, risk: float, *,
+                        robots: int | None = None, seed: int | None = None, runs: int = 1000,
+                        mc_seed: int | None = 0, horizon: float | None = None,
+                        inflations: tuple[float, ...] = INFLATIONS) -> RobustPlan:
+    """The first inflation of ``inflations`` whose plan has violation probability <= ``risk`` at every vertex.
+
+    Violation probability is not monotone in the inflation for every planner (a larger inflation
+    can change the walks); the grid is scanned in order and the first plan that passes is taken.
+    Raises ValueError if none does, or the planner fails first (too large an inflation for r(v)).
+    """
+    from .planners import plan_latency
+
+    if not 0 <= risk < 1:
+        raise ValueError(f"risk: must be in [0, 1), got {risk}")
+    tried: list[dict[str, Any]] = []
+    nominal = None
+    for delta in inflations:
+        try:
+            big = inflate_instance(inst, delta)
+            res = plan_latency(big, algorithm, robots=robots, seed=seed)
+        except (InstanceError, ValueError) as exc:
+            tried.append({"inflation": delta, "error": str(exc)})
+            break
+        if nominal is None:
+            nominal = res.robots
+        walks = slack_walks(inst, big, res.walks, delta)
+        L = latency(inst, walks)
+        if np.any(L > inst.r + 1e-6):  # cannot happen (see slack_walks); guard the claim
+            raise AssertionError(f"slack walks at inflation {delta} violate r(v)")
+        rb = evaluate_robustness(inst, walks, noise, runs=runs, seed=mc_seed, horizon=horizon)
+        tried.append({"inflation": delta, "robots": len(walks),
+                      "max_violation_probability": rb["max_violation_probability"]})
+        mv = rb["max_violation_probability"]
+        if mv is not None and mv <= risk:
+            return RobustPlan(walks, delta, len(walks), int(nominal), rb, tried)
+    raise ValueError(f"risk: no plan with violation probability <= {risk} found (tried {tried})")
