@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock"],
-            "persmon_robot": ["robot", "attacker"]}
-CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock"]
+            "persmon_robot": ["robot", "attacker", "base_sim"]}
+CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock", "persmon-base-sim"]
 
 
 def _check_prefix(prefix: Path) -> None:

@@ -32,7 +32,9 @@ class RobotNode(Node):
     ``distributed`` (Markov plans: improve the team's chains by token passing, thesis 4.7) with
     ``objective`` (random|adversarial-time|adversarial-vertex), ``token_timeout``,
     ``switch_delay``, ``chain_search`` (see persmon_robot.token_ring) and ``alive_timeout`` (sim s
-    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout))."""
+    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)).
+    ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
+    through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -53,6 +55,9 @@ class RobotNode(Node):
         self.alive_timeout = float(self.declare_parameter("alive_timeout", 0.0).value)
         if self.alive_timeout <= 0:
             self.alive_timeout = max(6 * self.heartbeat, 4 * self.token_timeout)
+        self.motion_mode = str(self.declare_parameter("motion", "ideal").value)
+        if self.motion_mode not in ("ideal", "base"):
+            raise ValueError(f"motion: 'ideal' or 'base', got {self.motion_mode!r}")
         self.last_step = -float("inf")
         self.awake_since = 0.0
         self.agent = None
@@ -71,6 +76,11 @@ class RobotNode(Node):
         self.outbox: deque[String] = deque()
         self.last_vertex: int | None = None
         self.last_depart = 0.0
+        self.base = None
+        if self.motion_mode == "base":
+            from .base_motion import BaseMotion
+
+            self.base = BaseMotion(self)
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
         subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos())
         if self.distributed:
@@ -120,6 +130,8 @@ class RobotNode(Node):
             motion = JoinedMotion(self.inst, w, a, walk=walk, start=plan.start_time, chain=chain, seed=seed)
             start = a
         self.segments = [sg for sg in self.segments if sg[0] < start] + [(start, motion, plan.plan_id)]
+        if self.base is not None:
+            self.base.on_plan(start, motion if isinstance(motion, WalkMotion) else None)
         self.get_logger().info(f"robot {self.robot_id}: plan {plan.plan_id} from t={start:g}")
         if self.distributed and plan.kind == "markov" and chain is not None:
             self.start_agent(plan)
@@ -252,7 +264,18 @@ class RobotNode(Node):
                 pol = self.agent.policy
                 data["agent"] = {"v": int(self.agent.versions[self.robot_id]), "vertices": list(pol.vertices),
                                  "matrix": pol.matrix.tolist()}
+            if self.base is not None:
+                data.update(self.base.heartbeat_data(t))
             self.status_pub.publish(wrap(Status(event="alive", time=t, data=data)))
+        if self.base is not None:  # the base reports the visits; the plan only schedules them
+            self.base.step(t)
+            self.t_done = max(self.t_done, t)
+            self.flush()
+            # a segment is done with once the keeper has pulled its planned visits
+            while len(self.segments) > 1 and self.base.keeper is not None and \
+                    self.segments[1][0] <= self.base.keeper.horizon:
+                self.segments.pop(0)
+            return
         if t <= self.t_done or not self.segments:
             return
         for k, (s, motion, pid) in enumerate(self.segments):

@@ -1,0 +1,226 @@
+"""``motion:=base``: the robot node drives a mobile base through standard ROS 2 messages.
+
+In its namespace (parameter ``namespace``; default the node's own namespace, or ``/robot_<k>`` for
+a node in the root namespace) the robot publishes each next vertex as ``geometry_msgs/PoseStamped``
+on ``goal_pose`` (frame ``map``; the topic Nav2's ``bt_navigator`` and RViz's "2D Goal Pose" use;
+the orientation faces the vertex after it, so the base does not turn on the spot when it leaves;
+the stamp is the departure time it was sent for), reads ``nav_msgs/Odometry`` on ``odom`` (its
+pose taken as map coordinates; the stamp as the time of the pose) and counts a vertex reached
+within ``arrival_radius``.  The visit it publishes carries the time it actually got there and the
+time it left, decided by :class:`persmon_robot.schedule.ScheduleKeeper`.  With ``initial_pose``
+it also publishes the pose its plan has at the start on ``initialpose``
+(``PoseWithCovarianceStamped``; for simulators: on a localised real robot leave it off).
+
+Status events on ``/persmon/status``: ``stalled`` (no progress for ``stall_timeout`` sim s, data:
+robot, vertex, distance, since), ``base_moving`` (progress again), ``bad_odom`` (a non-finite
+odometry message, dropped; at most one event per ``stall_timeout``).  Heartbeats gain
+``lateness`` (sim s behind schedule) and ``base`` (``travelling``, ``holding`` or ``stalled``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+
+from persmon_msgs_json import Status, Visit
+from persmon_msgs_json.ros import wrap
+from persmon_planner.latency.walks import expand
+from persmon_planner.nodes.common import now_s
+
+from .schedule import ScheduleKeeper, Target, scheduled_position, vertex_positions
+
+if TYPE_CHECKING:
+    from .robot_node import RobotNode
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation by ``yaw`` about z."""
+    return 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def set_stamp(header, t: float) -> None:
+    t = max(0.0, t)
+    header.stamp.sec = int(t)
+    header.stamp.nanosec = min(int(round((t - int(t)) * 1e9)), 999_999_999)
+
+
+class BaseMotion:
+    """The robot node's hook for ``motion:=base`` (parameters documented in the module docstring)."""
+
+    def __init__(self, node: RobotNode) -> None:
+        self.node = node
+        ns = str(node.declare_parameter("namespace", "").value)
+        if not ns:
+            own = node.get_namespace()
+            ns = own if own not in ("", "/") else f"/robot_{node.robot_id}"
+        self.ns = ns.rstrip("/")
+        self.radius = float(node.declare_parameter("arrival_radius", 0.5).value)
+        self.stall_timeout = float(node.declare_parameter("stall_timeout", 60.0).value)
+        self.initial_pose = bool(node.declare_parameter("initial_pose", False).value)
+        self.goal_stamp = str(node.declare_parameter("goal_stamp", "departure").value)
+        if self.radius <= 0 or not math.isfinite(self.radius):
+            raise ValueError(f"arrival_radius: must be a finite number > 0, got {self.radius}")
+        if self.goal_stamp not in ("departure", "now"):
+            raise ValueError(f"goal_stamp: 'departure' or 'now', got {self.goal_stamp!r}")
+        self.goal_pub = node.create_publisher(PoseStamped, f"{self.ns}/goal_pose", 10)
+        self.init_pub = node.create_publisher(PoseWithCovarianceStamped, f"{self.ns}/initialpose", 10)
+        self.odom_sub = node.create_subscription(Odometry, f"{self.ns}/odom", self.on_odom, 50)
+        self.keeper: ScheduleKeeper | None = None
+        self.xy: np.ndarray | None = None
+        self.pose: tuple[float, float, float] | None = None  # (t, x, y) of the last good odometry
+        self.last_bad = -math.inf
+        self.odom_count = 0
+        self.was_stalled = False
+        node.get_logger().info(f"robot {node.robot_id}: base motion on {self.ns}/goal_pose, {self.ns}/odom")
+
+    # ------------------------------------------------------------------ plans
+    def planned(self, t0: float, t1: float) -> list[Target]:
+        """The plan's visits with planned arrival in [t0, t1), from the robot node's segments."""
+        out: list[Target] = []
+        segs = self.node.segments
+        for k, (s, motion, pid) in enumerate(segs):
+            e = segs[k + 1][0] if k + 1 < len(segs) else math.inf
+            lo, hi = max(s, t0), min(e, t1)
+            if motion is None or hi <= lo:
+                continue
+            b = motion.visits(lo, hi)
+            out += [Target(int(v), float(a), float(d), pid) for v, a, d in zip(b.vertex, b.arrive, b.depart)]
+        return out
+
+    def on_plan(self, start: float, walk_motion: Any | None) -> None:
+        """A plan takes effect from planned time ``start``; ``walk_motion`` is set for the first plan of a walk."""
+        inst = self.node.inst
+        if self.xy is None:
+            self.xy, own = vertex_positions(inst)
+            if not own:
+                self.node.get_logger().warning(
+                    f"robot {self.node.robot_id}: instance has no distinct vertex positions; driving to a "
+                    "layout of the metric closure (classical MDS)")
+        if self.keeper is None:
+            hold = None
+            if walk_motion is not None and hasattr(walk_motion, "sched"):
+                u, w, f, left = scheduled_position(walk_motion.sched, start - walk_motion.start + walk_motion.sched.phase)
+                hold = start + left if math.isfinite(left) else None
+                if self.initial_pose:
+                    p = (1 - f) * self.xy[u] + f * self.xy[w]
+                    self.publish_initial_pose(start, p, self.xy[w] - self.xy[u])
+            span = float(np.max(inst.distance[np.isfinite(inst.distance)])) if inst.n > 1 else 1.0
+            self.keeper = ScheduleKeeper(self.planned, start, arrival_radius=self.radius,
+                                         stall_timeout=self.stall_timeout, chunk=max(span, 1.0), hold_until=hold)
+        else:
+            self.keeper.replan(start)
+
+    def publish_initial_pose(self, t: float, p: np.ndarray, heading: np.ndarray) -> None:
+        msg = PoseWithCovarianceStamped()
+        msg.header.frame_id = "map"
+        set_stamp(msg.header, t)
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(p[0]), float(p[1])
+        yaw = math.atan2(heading[1], heading[0]) if np.hypot(*heading) > 0 else 0.0
+        q = yaw_quaternion(yaw)
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        self.init_pub.publish(msg)
+
+    # ------------------------------------------------------------------ messages
+    def status(self, event: str, t: float, **data: Any) -> None:
+        self.node.status_pub.publish(wrap(Status(event=event, time=max(0.0, t), data={"robot": self.node.robot_id,
+                                                                                      **data})))
+
+    def on_odom(self, msg: Odometry) -> None:
+        """Validate, then let the keeper see the pose (arrival at its stamp)."""
+        t_now = now_s(self.node)
+        p = msg.pose.pose.position
+        t = stamp_s(msg.header.stamp)
+        vals = (p.x, p.y, t)
+        if not all(math.isfinite(v) for v in vals):
+            self.node.get_logger().warning(f"robot {self.node.robot_id}: dropped odometry with non-finite values "
+                                           f"(x={p.x}, y={p.y})", throttle_duration_sec=5.0)
+            if t_now - self.last_bad >= self.stall_timeout:
+                self.last_bad = t_now
+                self.status("bad_odom", t_now, reason="non-finite position or stamp")
+            return
+        if t <= 0:
+            t = t_now  # an unstamped message: now
+        self.odom_count += 1
+        self.pose = (t, float(p.x), float(p.y))
+        self.process(t)
+
+    def process(self, t: float) -> None:
+        k = self.keeper
+        if k is None or self.pose is None or self.xy is None:
+            return
+        if k.travelling and k.current is not None:
+            gx, gy = self.xy[k.current.vertex]
+            v = k.observe(self.pose[0], math.hypot(self.pose[1] - gx, self.pose[2] - gy))
+            if v is not None:
+                self.publish_visit(v)
+        self.send_due(t)
+
+    def publish_visit(self, v) -> None:
+        node = self.node
+        node.outbox.append(wrap(Visit(robot=node.robot_id, vertex=node.inst.ids[v.vertex], arrive=float(v.arrive),
+                                      depart=float(v.depart), plan_id=v.plan_id)))
+        node.last_vertex, node.last_depart = v.vertex, float(v.depart)
+        node.flush()
+
+    def send_due(self, t: float) -> None:
+        k = self.keeper
+        if k is None:
+            return
+        due = k.due(t)
+        if due is None:
+            return
+        tgt, dep = due
+        after = k.peek()
+        goal = self.xy[tgt.vertex]
+        if after is not None and after.vertex != tgt.vertex:
+            head = self.xy[after.vertex] - goal
+        elif self.pose is not None:
+            head = goal - np.array(self.pose[1:])
+        else:
+            head = np.zeros(2)
+        msg = PoseStamped()
+        msg.header.frame_id = "map"
+        set_stamp(msg.header, dep if self.goal_stamp == "departure" else t)
+        msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
+        yaw = math.atan2(head[1], head[0]) if np.hypot(*head) > 0 else 0.0
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_quaternion(yaw)
+        self.goal_pub.publish(msg)
+
+    # ------------------------------------------------------------------ every tick
+    def step(self, t: float) -> None:
+        k = self.keeper
+        if k is None:
+            return
+        self.send_due(t)
+        if k.check_stall(t):
+            cur = k.current
+            dist = None
+            if self.pose is not None and cur is not None:
+                dist = float(math.hypot(self.pose[1] - self.xy[cur.vertex][0], self.pose[2] - self.xy[cur.vertex][1]))
+            why = "no odometry" if self.odom_count == 0 else "no progress towards the goal"
+            self.node.get_logger().warning(f"robot {self.node.robot_id}: base stalled ({why}) for "
+                                           f"{t - k.last_progress:g} sim s on the way to "
+                                           f"{self.node.inst.ids[cur.vertex] if cur else '?'}")
+            self.status("stalled", t, vertex=str(self.node.inst.ids[cur.vertex]) if cur else None,
+                        distance=dist, since=k.last_progress, reason=why)
+            self.was_stalled = True
+        elif self.was_stalled and not k.stalled:
+            self.was_stalled = False
+            self.status("base_moving", t, lateness=k.lateness(t))
+
+    def heartbeat_data(self, t: float) -> dict[str, Any]:
+        k = self.keeper
+        if k is None:
+            return {"lateness": 0.0, "base": "idle"}
+        state = "stalled" if k.stalled else ("travelling" if k.travelling else "holding")
+        return {"lateness": round(float(k.lateness(t)), 6), "base": state}

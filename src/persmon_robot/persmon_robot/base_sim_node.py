@@ -1,0 +1,302 @@
+"""base_sim: a stand-in for Nav2 + a simulator, one process per robot, in the robot's namespace.
+
+It takes ``geometry_msgs/PoseStamped`` goals on ``goal_pose`` (and ``initialpose`` to place the
+robot), drives a point robot along the straight line to the goal and publishes
+``nav_msgs/Odometry`` on ``odom`` (frame ``odom``, identical to ``map`` here; stamped in simulated
+time).  ``engine:=kinematic`` is the noise model of ``persmon_planner.latency.robustness`` exactly:
+
+* a goal at a vertex ``q`` reached from a vertex ``p`` takes ``l X / max_speed`` of moving, ``l`` the
+  instance's (folded) length from ``p`` to ``q`` (a base part-way along the edge ``p -> q``, as
+  placed by ``initialpose``, travels that fraction of it), X log-normal with mean 1 and CV
+  ``speed_cv``, drawn afresh for every goal; a goal not at a vertex takes its straight-line
+  distance ``x X / max_speed``.  The point moves at the constant speed that covers the line in that
+  time, so the timing is the instance's whatever the geometry;
+* while moving it halts at the events of a Poisson process of ``stop_rate`` per sim s, for
+  Exp(mean ``stop_mean``) sim s each.
+
+Vertex positions: ``persmon_robot.schedule.vertex_positions`` (the robot node uses the same).  A
+base at rest since before a goal's stamp starts at the stamp (the robot node stamps a goal with
+the departure it decided, which at high simulation speed can be a tick in the past); otherwise at
+once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival.
+
+Bad input is logged and dropped, with a ``base_goal_rejected`` status event: a goal with
+non-finite values, in a frame other than ``map``, or farther than ``goal_margin`` (default: half
+the diagonal of the vertices' bounding box, at least 10) outside that box.
+
+One process per robot, because that is how ROS 2 runs a fleet (each robot's stack in its own
+namespace, as Nav2's multi-robot bring-up does): a simulated base replaced by a real one changes
+nothing else, a robot killed in a failure test takes only its own base with it, and each base has
+its own random stream (``seed``).  The cost is one more small process per robot.
+
+``engine:=irsim`` (ir-sim kinematics, collisions) is not implemented; asking for it is an error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from persmon_msgs_json import Instance as InstanceMsg
+from persmon_msgs_json import Status, topics
+from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
+from persmon_planner.instance import instance_from_dict
+from persmon_planner.latency.robustness import NoiseModel
+from persmon_planner.nodes.common import now_s, spin_node, subscribe_json, use_sim_time
+
+from .base_motion import set_stamp, stamp_s, yaw_quaternion
+from .schedule import vertex_positions
+
+
+@dataclass
+class Traversal:
+    """A straight move from ``p0`` to ``p1`` starting at ``t0``: ``moving`` sim s of motion with halts
+    ``stops`` = [(moving time at which it halts, duration)]."""
+
+    t0: float
+    p0: np.ndarray
+    p1: np.ndarray
+    moving: float
+    stops: list[tuple[float, float]] = field(default_factory=list)
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.moving + sum(d for _, d in self.stops)
+
+    def moved(self, t: float) -> float:
+        """Moving time done by ``t``."""
+        el, m = t - self.t0, 0.0
+        if el <= 0:
+            return 0.0
+        for at, d in self.stops:
+            if el <= at - m:
+                return min(m + el, self.moving)
+            el -= at - m
+            m = at
+            if el <= d:
+                return m
+            el -= d
+        return min(m + el, self.moving)
+
+    def position(self, t: float) -> np.ndarray:
+        if self.moving <= 0 or t >= self.t_end:
+            return self.p1.copy()
+        f = self.moved(t) / self.moving
+        return self.p0 + f * (self.p1 - self.p0)
+
+    def speed(self, t: float) -> float:
+        if self.moving <= 0 or t >= self.t_end or t < self.t0:
+            return 0.0
+        m = self.moved(t)
+        if any(abs(m - at) < 1e-12 for at, _ in self.stops):
+            return 0.0
+        return float(np.hypot(*(self.p1 - self.p0)) / self.moving)
+
+
+class BaseSimNode(Node):
+    """Parameters: ``robot_id`` and ``namespace`` (default: own namespace, else ``/robot_<k>``),
+    ``engine`` (kinematic), ``max_speed`` (length units per sim s; the plan's timeline is at 1),
+    ``speed_cv``, ``stop_rate``, ``stop_mean``, ``seed``, ``tick`` (wall s), ``goal_margin``,
+    ``start_vertex`` (id where the base starts before any ``initialpose``; default the first)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(kwargs.pop("node_name", "persmon_base_sim"), **kwargs)
+        use_sim_time(self)
+        self.robot_id = int(self.declare_parameter("robot_id", 0).value)
+        ns = str(self.declare_parameter("namespace", "").value)
+        if not ns:
+            own = self.get_namespace()
+            ns = own if own not in ("", "/") else f"/robot_{self.robot_id}"
+        self.ns = ns.rstrip("/")
+        self.engine = str(self.declare_parameter("engine", "kinematic").value)
+        if self.engine != "kinematic":
+            raise ValueError(f"engine: only 'kinematic' is implemented, got {self.engine!r} (irsim: not yet)")
+        self.max_speed = float(self.declare_parameter("max_speed", 1.0).value)
+        if not (self.max_speed > 0 and math.isfinite(self.max_speed)):
+            raise ValueError(f"max_speed: must be a finite number > 0, got {self.max_speed}")
+        self.noise = NoiseModel(float(self.declare_parameter("speed_cv", 0.0).value),
+                                float(self.declare_parameter("stop_rate", 0.0).value),
+                                float(self.declare_parameter("stop_mean", 0.0).value))
+        self.rng = np.random.default_rng(int(self.declare_parameter("seed", self.robot_id).value))
+        tick = float(self.declare_parameter("tick", 0.02).value)
+        self.goal_margin = float(self.declare_parameter("goal_margin", -1.0).value)
+        self.start_vertex = str(self.declare_parameter("start_vertex", "").value)
+        self.inst = None
+        self.xy: np.ndarray | None = None
+        self.pos = np.zeros(2)
+        self.heading = 0.0
+        self.rest_since = 0.0
+        self.placed = False
+        self.trav: Traversal | None = None
+        self.goal_vertex: int | None = None
+        self.at_vertex: int | None = None  # the vertex the base is at (rest) or left from
+        self.edge_from: int | None = None
+        self.last_pub = -math.inf
+        self.goals = 0
+        self.rejected = 0
+        self.odom_pub = self.create_publisher(Odometry, f"{self.ns}/odom", 50)
+        self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
+        self.create_subscription(PoseStamped, f"{self.ns}/goal_pose", self.on_goal, 10)
+        self.create_subscription(PoseWithCovarianceStamped, f"{self.ns}/initialpose", self.on_initial_pose, 10)
+        subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
+        self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    # ------------------------------------------------------------------ world
+    def on_instance(self, msg: InstanceMsg) -> None:
+        self.inst = instance_from_dict(msg.document)
+        self.xy, _ = vertex_positions(self.inst)
+        if not self.placed:
+            k = self.inst.idx(self.start_vertex) if self.start_vertex else 0
+            self.pos, self.at_vertex = self.xy[k].copy(), k
+        lo, hi = self.xy.min(0), self.xy.max(0)
+        diag = float(np.hypot(*(hi - lo)))
+        margin = self.goal_margin if self.goal_margin >= 0 else max(10.0, diag / 2)
+        self.box = (lo - margin, hi + margin)
+
+    def vertex_at(self, p: np.ndarray) -> int | None:
+        if self.xy is None:
+            return None
+        d = np.hypot(*(self.xy - p).T)
+        k = int(np.argmin(d))
+        return k if d[k] <= 1e-6 * max(1.0, float(np.abs(self.xy).max())) else None
+
+    def nominal(self, p: np.ndarray, q: int | None, goal: np.ndarray) -> float:
+        """Nominal length of the move from ``p`` to ``goal`` (vertex ``q`` or None), see the module docstring."""
+        dist = float(np.hypot(*(goal - p)))
+        if q is None or self.inst is None:
+            return dist
+        here = self.vertex_at(p)
+        if here is not None:
+            return float(self.inst.distance[here, q])
+        src = self.edge_from
+        if src is not None and src != q:  # part-way along the segment src -> q: that fraction of its length
+            a, b = self.xy[src], self.xy[q]
+            full = float(np.hypot(*(b - a)))
+            rel = p - a
+            perp = abs(rel[0] * (b - a)[1] - rel[1] * (b - a)[0]) / full if full > 0 else math.inf
+            if perp <= 1e-6 * max(1.0, float(np.abs(self.xy).max())) and dist <= full * (1 + 1e-9):
+                return float(self.inst.distance[src, q]) * dist / full
+        return dist
+
+    # ------------------------------------------------------------------ messages
+    def reject(self, why: str, t: float) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"base {self.ns}: goal rejected: {why}")
+        self.status_pub.publish(wrap(Status(event="base_goal_rejected", time=max(t, 0.0),
+                                            data={"robot": self.robot_id, "reason": why})))
+
+    def on_initial_pose(self, msg: PoseWithCovarianceStamped) -> None:
+        p = msg.pose.pose.position
+        if not (math.isfinite(p.x) and math.isfinite(p.y)):
+            self.get_logger().warning(f"base {self.ns}: initial pose with non-finite values dropped")
+            return
+        t = now_s(self)
+        self.pos = np.array([p.x, p.y], dtype=float)
+        self.trav, self.placed, self.rest_since = None, True, t
+        here = self.vertex_at(self.pos)
+        q = msg.pose.pose.orientation
+        self.heading = 2 * math.atan2(q.z, q.w) if math.isfinite(q.z) and math.isfinite(q.w) else 0.0
+        self.at_vertex = here
+        # between vertices: remember which vertex it came from (the one behind it on its heading)
+        self.edge_from = None
+        if here is None and self.xy is not None:
+            # the vertex behind: on the line through pos opposite to the heading, the nearest such
+            h = np.array([math.cos(self.heading), math.sin(self.heading)])
+            rel = self.xy - self.pos
+            along = rel @ h
+            perp = np.abs(rel[:, 0] * h[1] - rel[:, 1] * h[0])
+            cand = np.nonzero((along < 0) & (perp <= 1e-6 * max(1.0, float(np.abs(self.xy).max()))))[0]
+            if cand.size:
+                self.edge_from = int(cand[np.argmax(along[cand])])
+        self.publish_odom(t)
+
+    def on_goal(self, msg: PoseStamped) -> None:
+        t = now_s(self)
+        p = msg.pose.position
+        if not (math.isfinite(p.x) and math.isfinite(p.y)):
+            self.reject(f"non-finite position ({p.x}, {p.y})", t)
+            return
+        if msg.header.frame_id not in ("map", ""):
+            self.reject(f"frame {msg.header.frame_id!r}: only 'map' is known", t)
+            return
+        goal = np.array([p.x, p.y], dtype=float)
+        if self.xy is not None and (np.any(goal < self.box[0]) or np.any(goal > self.box[1])):
+            self.reject(f"({p.x:g}, {p.y:g}) is far outside the graph", t)
+            return
+        stamp = stamp_s(msg.header.stamp)
+        if self.trav is not None and t < self.trav.t_end:  # pre-empt: start from where it is now
+            start = t
+            self.pos = self.trav.position(t)  # still on the segment from edge_from
+        else:
+            if self.trav is not None:
+                self.pos = self.trav.p1.copy()
+            start = min(max(stamp, self.rest_since), t) if stamp > 0 else t
+        q = self.vertex_at(goal)
+        length = self.nominal(self.pos, q, goal)
+        moving = self._moving(length)
+        self.trav = Traversal(start, self.pos.copy(), goal, moving[0], moving[1])
+        if self.vertex_at(self.pos) is not None:
+            self.edge_from = self.vertex_at(self.pos)
+        self.goal_vertex = q
+        if np.hypot(*(goal - self.pos)) > 0:
+            self.heading = math.atan2(goal[1] - self.pos[1], goal[0] - self.pos[0])
+        self.goals += 1
+
+    def _moving(self, length: float) -> tuple[float, list[tuple[float, float]]]:
+        """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model)."""
+        nm = self.noise
+        move = length / self.max_speed
+        if nm.speed_cv > 0 and move > 0:
+            mu, sigma = nm.lognormal
+            move *= float(self.rng.lognormal(mu, sigma))
+        stops: list[tuple[float, float]] = []
+        if nm.stop_rate > 0 and nm.stop_mean > 0:
+            at = float(self.rng.exponential(1 / nm.stop_rate))
+            while at < move:
+                stops.append((at, float(self.rng.exponential(nm.stop_mean))))
+                at += float(self.rng.exponential(1 / nm.stop_rate))
+        return move, stops
+
+    # ------------------------------------------------------------------ odometry
+    def publish_odom(self, t: float, pos: np.ndarray | None = None, speed: float = 0.0) -> None:
+        p = self.pos if pos is None else pos
+        msg = Odometry()
+        msg.header.frame_id = "odom"
+        msg.child_frame_id = "base_link"
+        set_stamp(msg.header, t)
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(p[0]), float(p[1])
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_quaternion(self.heading)
+        msg.twist.twist.linear.x = float(speed)
+        self.odom_pub.publish(msg)
+        self.last_pub = t
+
+    def on_tick(self) -> None:
+        t = now_s(self)
+        tr = self.trav
+        if tr is not None:
+            if t >= tr.t_end:  # arrived since the last tick: odometry at the exact moment, then rest
+                self.pos = tr.p1.copy()
+                self.publish_odom(tr.t_end)
+                self.pos, self.rest_since, self.trav = tr.p1.copy(), tr.t_end, None
+                self.at_vertex = self.goal_vertex
+            else:
+                self.publish_odom(t, tr.position(t), tr.speed(t))
+                return
+        if t > self.last_pub:
+            self.publish_odom(t)
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node(BaseSimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
