@@ -79,6 +79,12 @@ class BaseMotion:
         self.last_bad = -math.inf
         self.odom_count = 0
         self.was_stalled = False
+        self.ready = False  # the base has answered (and, with initial_pose, stands where the plan starts)
+        self.init_p: np.ndarray | None = None
+        self.init_msg: PoseWithCovarianceStamped | None = None
+        self.waiting_since = 0.0
+        self.silent_reported = False
+        self.ticks = 0
         node.get_logger().info(f"robot {node.robot_id}: base motion on {self.ns}/goal_pose, {self.ns}/odom")
 
     # ------------------------------------------------------------------ plans
@@ -110,9 +116,10 @@ class BaseMotion:
                 u, w, f, left = scheduled_position(walk_motion.sched, start - walk_motion.start + walk_motion.sched.phase)
                 hold = start + left if math.isfinite(left) else None
                 if self.initial_pose:
-                    p = (1 - f) * self.xy[u] + f * self.xy[w]
-                    self.publish_initial_pose(start, p, self.xy[w] - self.xy[u])
+                    self.init_p = (1 - f) * self.xy[u] + f * self.xy[w]
+                    self.publish_initial_pose(start, self.init_p, self.xy[w] - self.xy[u])
             span = float(np.max(inst.distance[np.isfinite(inst.distance)])) if inst.n > 1 else 1.0
+            self.waiting_since = start
             self.keeper = ScheduleKeeper(self.planned, start, arrival_radius=self.radius,
                                          stall_timeout=self.stall_timeout, chunk=max(span, 1.0), hold_until=hold)
         else:
@@ -127,6 +134,7 @@ class BaseMotion:
         q = yaw_quaternion(yaw)
         o = msg.pose.pose.orientation
         o.x, o.y, o.z, o.w = q
+        self.init_msg = msg
         self.init_pub.publish(msg)
 
     # ------------------------------------------------------------------ messages
@@ -151,6 +159,10 @@ class BaseMotion:
             t = t_now  # an unstamped message: now
         self.odom_count += 1
         self.pose = (t, float(p.x), float(p.y))
+        if not self.ready:
+            if self.init_p is not None and math.hypot(p.x - self.init_p[0], p.y - self.init_p[1]) > self.radius:
+                return  # not placed yet (initialpose re-sent each tick until it is)
+            self.ready = True
         self.process(t)
 
     def process(self, t: float) -> None:
@@ -173,7 +185,7 @@ class BaseMotion:
 
     def send_due(self, t: float) -> None:
         k = self.keeper
-        if k is None:
+        if k is None or not self.ready:
             return
         due = k.due(t)
         if due is None:
@@ -189,7 +201,7 @@ class BaseMotion:
             head = np.zeros(2)
         msg = PoseStamped()
         msg.header.frame_id = "map"
-        set_stamp(msg.header, dep if self.goal_stamp == "departure" else t)
+        set_stamp(msg.header, max(dep if self.goal_stamp == "departure" else t, 1e-9))  # stamp 0 means "now"
         msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
         yaw = math.atan2(head[1], head[0]) if np.hypot(*head) > 0 else 0.0
         o = msg.pose.orientation
@@ -200,6 +212,17 @@ class BaseMotion:
     def step(self, t: float) -> None:
         k = self.keeper
         if k is None:
+            return
+        self.ticks += 1
+        if not self.ready:  # the first goal waits until the base answers where the plan starts
+            if self.init_msg is not None and self.ticks % 10 == 0:
+                self.init_pub.publish(self.init_msg)
+            if not self.silent_reported and t - self.waiting_since > self.stall_timeout:
+                self.silent_reported = True
+                why = "no odometry" if self.odom_count == 0 else "base not at the initial pose"
+                self.node.get_logger().warning(f"robot {self.node.robot_id}: base stalled ({why}) for "
+                                               f"{t - self.waiting_since:g} sim s; first goal not sent")
+                self.status("stalled", t, vertex=None, distance=None, since=self.waiting_since, reason=why)
             return
         self.send_due(t)
         if k.check_stall(t):

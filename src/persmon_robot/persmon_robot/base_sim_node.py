@@ -198,8 +198,9 @@ class BaseSimNode(Node):
             self.get_logger().warning(f"base {self.ns}: initial pose with non-finite values dropped")
             return
         t = now_s(self)
+        st = stamp_s(msg.header.stamp)
         self.pos = np.array([p.x, p.y], dtype=float)
-        self.trav, self.placed, self.rest_since = None, True, t
+        self.trav, self.placed, self.rest_since = None, True, st if 0 < st <= t else t
         here = self.vertex_at(self.pos)
         q = msg.pose.pose.orientation
         self.heading = 2 * math.atan2(q.z, q.w) if math.isfinite(q.z) and math.isfinite(q.w) else 0.0
@@ -248,6 +249,7 @@ class BaseSimNode(Node):
         if np.hypot(*(goal - self.pos)) > 0:
             self.heading = math.atan2(goal[1] - self.pos[1], goal[0] - self.pos[0])
         self.goals += 1
+        self.advance(t)  # a back-dated move may be over already: report the arrival without waiting a tick
 
     def _moving(self, length: float) -> tuple[float, list[tuple[float, float]]]:
         """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model)."""
@@ -279,7 +281,10 @@ class BaseSimNode(Node):
         self.last_pub = t
 
     def on_tick(self) -> None:
-        t = now_s(self)
+        self.advance(now_s(self))
+
+    def advance(self, t: float) -> None:
+        """Publish odometry at ``t`` (and at the exact arrival, if the move ended since the last report)."""
         tr = self.trav
         if tr is not None:
             if t >= tr.t_end:  # arrived since the last tick: odometry at the exact moment, then rest
