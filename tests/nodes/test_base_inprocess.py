@@ -78,7 +78,7 @@ def test_base_robots_reach_their_walks_in_order_and_match_evaluate(ros, tmp_path
         got = robot_visits(visits, k)
         want = WalkMotion(inst, w).visits(0.0, horizon)
         n = len(got)
-        assert n >= len(want.vertex) - 2, (k, n, len(want.vertex), [(g["vertex"], g["arrive"], g["depart"]) for g in got], want)
+        assert n >= len(want.vertex) - 2, (k, n, len(want.vertex))
         assert [inst.idx(g["vertex"]) for g in got] == want.vertex[:n].tolist(), k
         assert np.allclose([g["arrive"] for g in got], want.arrive[:n], atol=RADIUS / SPEED + 1e-6)
         assert np.allclose([g["depart"] for g in got], want.depart[:n], atol=RADIUS / SPEED + 1e-6)

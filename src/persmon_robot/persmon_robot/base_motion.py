@@ -28,7 +28,6 @@ from nav_msgs.msg import Odometry
 
 from persmon_msgs_json import Status, Visit
 from persmon_msgs_json.ros import wrap
-from persmon_planner.latency.walks import expand
 from persmon_planner.nodes.common import now_s
 
 from .schedule import ScheduleKeeper, Target, scheduled_position, vertex_positions
@@ -113,7 +112,8 @@ class BaseMotion:
         if self.keeper is None:
             hold = None
             if walk_motion is not None and hasattr(walk_motion, "sched"):
-                u, w, f, left = scheduled_position(walk_motion.sched, start - walk_motion.start + walk_motion.sched.phase)
+                tau = start - walk_motion.start + walk_motion.sched.phase
+                u, w, f, left = scheduled_position(walk_motion.sched, tau)
                 hold = start + left if math.isfinite(left) else None
                 if self.initial_pose:
                     self.init_p = (1 - f) * self.xy[u] + f * self.xy[w]
