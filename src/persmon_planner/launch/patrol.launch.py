@@ -1,5 +1,8 @@
 """ros2 launch persmon_planner patrol.launch.py robots:=3 speed:=20 — the demo's nodes on a full ROS 2 install.
 
+``motion:=base speed_cv:=0.2 [stop_rate:=R stop_mean:=M]``: each robot drives a ``base_sim``; robot k
+and its base run in namespace ``robot_<k>`` (``/robot_<k>/goal_pose``, ``/robot_<k>/odom``).
+
 The node list comes from ``persmon_planner.scenario.patrol_nodes`` (shared with ``persmon demo``).
 """
 
@@ -11,16 +14,18 @@ from launch_ros.actions import Node
 from persmon_planner.scenario import patrol_nodes
 
 ARGS = {"robots": "3", "instance": "", "kind": "walks", "algorithm": "", "objective": "random", "seed": "0",
-        "speed": "20.0", "stop_at": "0.0", "output_dir": ""}
+        "speed": "20.0", "stop_at": "0.0", "output_dir": "", "motion": "ideal", "speed_cv": "0.0",
+        "stop_rate": "0.0", "stop_mean": "0.0", "max_speed": "1.0"}
 
 
 def _nodes(context, *args, **kwargs):
     a = {k: LaunchConfiguration(k).perform(context) for k in ARGS}
     specs = patrol_nodes(robots=int(a["robots"]), instance=a["instance"], kind=a["kind"], algorithm=a["algorithm"],
                          objective=a["objective"], seed=int(a["seed"]), speed=float(a["speed"]),
-                         stop_at=float(a["stop_at"]), output_dir=a["output_dir"])
-    return [Node(package=s.package, executable=s.executable, name=s.name, parameters=[s.parameters], output="screen")
-            for s in specs]
+                         stop_at=float(a["stop_at"]), output_dir=a["output_dir"], motion=a["motion"],
+                         base_params={k: float(a[k]) for k in ("speed_cv", "stop_rate", "stop_mean", "max_speed")})
+    return [Node(package=s.package, executable=s.executable, name=s.name, namespace=s.namespace or None,
+                 parameters=[s.parameters], output="screen") for s in specs]
 
 
 def generate_launch_description() -> LaunchDescription:

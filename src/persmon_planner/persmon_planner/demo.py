@@ -49,6 +49,14 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=60.0, help="simulated seconds per wall second")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=120.0, help="wall seconds before giving up")
+    b = p.add_argument_group("driving bases (walks): robots send goal_pose / read odom of a base_sim each")
+    b.add_argument("--motion", default="ideal", choices=["ideal", "base"],
+                   help="ideal: positions are a function of time; base: drive simulated bases with schedule keeping")
+    b.add_argument("--speed-cv", type=float, default=0.0, metavar="CV", help="base: CV of each edge's travel time")
+    b.add_argument("--stop-rate", type=float, default=0.0, metavar="R", help="base: halts per sim s while moving")
+    b.add_argument("--stop-mean", type=float, default=0.0, metavar="M", help="base: mean halt, sim s")
+    b.add_argument("--risk", type=float, default=0.0, metavar="EPS",
+                   help="plan for violation probability <= EPS at every vertex under the noise above")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
@@ -260,6 +268,29 @@ def pattern_period(inst, walks) -> float:
     return out
 
 
+def report_base_run(inst, walks, noise, v, a, d, horizon: float, summary: dict) -> dict:
+    """Observed fraction of gaps over r(v) against the Monte Carlo's violation probability; stalls and lateness."""
+    from .latency.robustness import evaluate_robustness, observed_violations
+
+    ex, cnt = observed_violations(inst, v, a, d, horizon)
+    rb = evaluate_robustness(inst, walks, noise, runs=300, seed=1, horizon=horizon)
+    pred = rb["violation_probability"]
+    exp = sum(cnt[k] * (pred[str(inst.ids[k])] or 0.0) for k in range(inst.n))
+    print(f"\nbase motion: {int(ex.sum())} of {int(cnt.sum())} gaps between visits exceeded r(v) "
+          f"(fraction {ex.sum() / max(cnt.sum(), 1):.4f}); the Monte Carlo of the same noise predicts "
+          f"{exp:.1f} (max violation probability {rb['max_violation_probability']:.4f})")
+    worst = [(str(inst.ids[k]), int(ex[k]), int(cnt[k]), pred[str(inst.ids[k])]) for k in range(inst.n) if ex[k]]
+    if worst:
+        print("  per vertex (exceeded / gaps, predicted p): "
+              + ", ".join(f"{vid}: {e}/{c} ({p:.3f})" for vid, e, c, p in worst))
+    stalls = [s for s in summary.get("status", []) if s.get("event") == "stalled"]
+    print(f"  stalled events: {len(stalls)}")
+    out = {"violations": int(ex.sum()), "gaps": int(cnt.sum()), "predicted_violations": exp,
+           "max_violation_probability": rb["max_violation_probability"], "stalled": len(stalls)}
+    summary["base"] = out
+    return out
+
+
 def run_demo(args: argparse.Namespace) -> int:
     from .latency.planners import plan_latency
     from .plans import evaluate_walk_plan, plan_to_walks
@@ -270,16 +301,49 @@ def run_demo(args: argparse.Namespace) -> int:
     inst.require_connected()
     if args.kind == "markov":
         return run_markov_demo(args, inst, inst_path)
+    from .latency.robustness import NoiseModel, plan_latency_robust
+    from .latency.walks import expand
+
     args.algorithm = args.algorithm or "orienteering-greedy"
-    pre = plan_latency(inst, args.algorithm, robots=args.robots or None)
-    robots = pre.robots
-    duration = args.duration or max(600.0, 3 * pattern_period(inst, pre.walks))
+    if args.motion == "ideal" and (args.speed_cv or args.stop_rate or args.stop_mean):
+        raise ValueError("--speed-cv/--stop-rate/--stop-mean: only with --motion base")
+    noise = NoiseModel(args.speed_cv, args.stop_rate, args.stop_mean)
+    planner_params = {}
     out = Path(args.out)
+    if args.risk:
+        from .plans import walks_to_plan
+
+        rp = plan_latency_robust(inst, args.algorithm, noise, args.risk, robots=args.robots or None, seed=0)
+        pre_walks, robots = rp.walks, rp.robots
+        out.mkdir(parents=True, exist_ok=True)
+        plan_path = (out / "plan.json").resolve()
+        plan_path.write_text(walks_to_plan(inst, rp.walks, info={"algorithm": args.algorithm, "risk": args.risk,
+                                                                  "inflation": rp.inflation}).to_json())
+        planner_params = {"plan_file": str(plan_path)}  # the planner node publishes this plan
+        print(f"persmon demo: --risk {args.risk:g}: lengths inflated by {rp.inflation:g} for the plan, "
+              f"{robots} robots ({rp.robots_nominal} for exact travel)", flush=True)
+    else:
+        pre = plan_latency(inst, args.algorithm, robots=args.robots or None)
+        pre_walks, robots = pre.walks, pre.robots
+    if args.duration:
+        duration = args.duration
+    elif args.motion == "base":  # noisy travel has no repeating pattern: a few longest periods
+        duration = max(600.0, 3 * max(expand(inst, w).period for w in pre_walks))
+    else:
+        duration = max(600.0, 3 * pattern_period(inst, pre_walks))
+    out = Path(args.out)
+    base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
-                         report_period=duration / (100 if args.lose_robot is not None else 20))
+                         report_period=duration / (100 if args.lose_robot is not None else 20),
+                         motion=args.motion, base_params=base_params, planner_params=planner_params,
+                         # a base silent for 2 wall s counts as stalled, however fast the clock runs
+                         robot_params={k: {"stall_timeout": max(60.0, 2 * args.speed)} for k in range(robots)}
+                         if args.motion == "base" else None)
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
-          f"{duration:g} sim s at {args.speed:g}x; {len(specs)} processes", flush=True)
+          f"{duration:g} sim s at {args.speed:g}x, motion {args.motion}"
+          + (f" (speed_cv {noise.speed_cv:g}, stop_rate {noise.stop_rate:g}, stop_mean {noise.stop_mean:g})"
+             if args.motion == "base" else "") + f"; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)
     if summary is None:
         return 1
@@ -315,6 +379,8 @@ def run_demo(args: argparse.Namespace) -> int:
               f"observed {rec['observed_max_latency']}, predicted {rec.get('predicted_max_latency')}")
     v, a, d = read_visits(out / "visits.csv", inst)
     walks = list(plan_to_walks(inst, plan).values())
+    if args.motion == "base":
+        report_base_run(inst, walks, noise, v, a, d, float(summary["time"]), summary)
     png = save_patrol_figure(out / "patrol.png", inst, walks, v, a, d, float(summary["time"]))
     print(f"wrote {png}, {out / 'visits.csv'}, {summary_path}")
     return code

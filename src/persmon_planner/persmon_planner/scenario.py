@@ -22,10 +22,13 @@ class NodeSpec:
     script: str
     name: str
     parameters: dict[str, Any] = field(default_factory=dict)
+    namespace: str = ""  # e.g. "robot_0" (a robot's own nodes, ROS convention); "" = the root
 
     def ros_args(self) -> list[str]:
-        """``--ros-args -r __node:=name -p k:=v ...`` for a command line."""
+        """``--ros-args -r __node:=name [-r __ns:=/ns] -p k:=v ...`` for a command line."""
         out = ["--ros-args", "-r", f"__node:={self.name}"]
+        if self.namespace:
+            out += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
         for k, v in self.parameters.items():
             val = ("true" if v else "false") if isinstance(v, bool) else str(v)
             if isinstance(v, str) and val == "":
@@ -54,15 +57,26 @@ def patrol_nodes(
     event_rate: float = 1.0,
     estimate: bool = False,
     monitor_params: dict[str, Any] | None = None,
+    motion: str = "ideal",
+    base_params: dict[str, Any] | None = None,
+    planner_params: dict[str, Any] | None = None,
 ) -> list[NodeSpec]:
-    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters."""
+    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
+
+    ``motion="base"``: robot k and a ``base_sim`` (``base_params``: speed_cv, stop_rate, stop_mean,
+    max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``."""
+    if motion not in ("ideal", "base"):
+        raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
+    base = motion == "base"
     nodes = [
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
-                  "wait_for": robots + 2}),  # planner, monitor and every robot listen to /clock
+                  # planner, monitor, every robot (and its base) listen to /clock
+                  "wait_for": robots * (2 if base else 1) + 2}),
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
-                  "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed)}),
+                  "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
+                  **(planner_params or {})}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
                   "estimate": bool(estimate), **(monitor_params or {})}),
@@ -70,6 +84,12 @@ def patrol_nodes(
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),
                                   "chain_search": bool(chain_search), "objective": objective}
+        if base:
+            params.update(motion="base", initial_pose=True)
         params.update((robot_params or {}).get(k, {}))
-        nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params))
+        ns = f"robot_{k}" if base else ""
+        nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))
+        if base:
+            bp = {"robot_id": k, "seed": int(seed) * 100 + k, "engine": "kinematic", **(base_params or {})}
+            nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", f"persmon_base_sim_{k}", bp, ns))
     return nodes

@@ -225,14 +225,18 @@ class BaseMotion:
                 self.status("stalled", t, vertex=None, distance=None, since=self.waiting_since, reason=why)
             return
         self.send_due(t)
-        if k.check_stall(t):
+        ref = self.pose[0] if self.pose is not None else t
+        silent = k.travelling and not k.stalled and t - max(ref, k.last_progress) > self.stall_timeout
+        if silent:
+            k.stalled = True
+        if silent or k.check_stall(ref):
             cur = k.current
             dist = None
             if self.pose is not None and cur is not None:
                 dist = float(math.hypot(self.pose[1] - self.xy[cur.vertex][0], self.pose[2] - self.xy[cur.vertex][1]))
-            why = "no odometry" if self.odom_count == 0 else "no progress towards the goal"
-            self.node.get_logger().warning(f"robot {self.node.robot_id}: base stalled ({why}) for "
-                                           f"{t - k.last_progress:g} sim s on the way to "
+            why = "no odometry" if silent else "no progress towards the goal"
+            self.node.get_logger().warning(f"robot {self.node.robot_id}: base stalled ({why}) since "
+                                           f"t={k.last_progress:g} on the way to "
                                            f"{self.node.inst.ids[cur.vertex] if cur else '?'}")
             self.status("stalled", t, vertex=str(self.node.inst.ids[cur.vertex]) if cur else None,
                         distance=dist, since=k.last_progress, reason=why)

@@ -155,7 +155,8 @@ class ScheduleKeeper:
         if self.current is not None:
             self.late = max(0.0, dep - self.current.p_dep)
         self.current, self.travelling = nxt, True
-        self.sent_at, self.best, self.last_progress, self.stalled = dep, math.inf, dep, False
+        # progress is judged from now on (a late departure is back-dated, the base's motion is not)
+        self.sent_at, self.best, self.last_progress, self.stalled = dep, math.inf, max(dep, t), False
         return nxt, dep
 
     def observe(self, t: float, distance: float) -> ActualVisit | None:
@@ -176,7 +177,8 @@ class ScheduleKeeper:
         return v
 
     def check_stall(self, t: float) -> bool:
-        """True once when the base has made no progress for longer than ``stall_timeout``."""
+        """True once when the base has made no progress for longer than ``stall_timeout`` by ``t``, the
+        time of its latest position report (so a slow message path does not look like a stall)."""
         if self.travelling and not self.stalled and t - self.last_progress > self.stall_timeout:
             self.stalled = True
             return True

@@ -204,6 +204,24 @@ def evaluate_robustness(inst: Instance, walks: list[TimedWalk], noise: NoiseMode
             "latency_quantiles": quant, "runtime_s": round(time.perf_counter() - t0, 4)}
 
 
+def observed_violations(inst: Instance, ver: np.ndarray, arr: np.ndarray, dep: np.ndarray,
+                        horizon: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per vertex, (gaps exceeding r(v), gaps) among recorded visits with arrival in [0, horizon],
+    the quantity ``violation_probability`` estimates (for a run's visits.csv)."""
+    exceed, count = np.zeros(inst.n, dtype=int), np.zeros(inst.n, dtype=int)
+    keep = (arr >= 0) & (arr <= horizon)
+    ver, arr, dep = ver[keep], arr[keep], dep[keep]
+    for v in range(inst.n):
+        m = ver == v
+        if m.sum() < 2:
+            continue
+        o = np.argsort(arr[m], kind="stable")
+        a, d = arr[m][o], np.maximum.accumulate(dep[m][o])
+        g = a[1:] - d[:-1]
+        exceed[v], count[v] = int(np.sum(g > inst.r[v] + 1e-9)), len(g)
+    return exceed, count
+
+
 # ---------------------------------------------------------------------------- planning under a risk bound
 def inflate_instance(inst: Instance, delta: float) -> Instance:
     """Every edge length and stay times ``1 + delta``; r(v) (folded) unchanged."""

@@ -227,6 +227,9 @@ class MonitorNode(Node):
             self.robot_back(v.robot, v.arrive)
 
     def on_status(self, st: Status) -> None:
+        if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots
+            self.status_log.append({"event": st.event, "time": st.time, **st.data})
+            return
         if st.event == "attack":
             self.attacks.append(self.parse_attack(st))
             return

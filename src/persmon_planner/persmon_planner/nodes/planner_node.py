@@ -12,7 +12,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import Plan, Status, topics
+from persmon_msgs_json import MessageError, Plan, Status, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
 
 from ..instance import InstanceError, instance_to_dict, load_instance
@@ -24,7 +24,10 @@ class PlannerNode(Node):
     """Parameters: ``instance`` (path; '' = the shipped default), ``kind`` (walks|markov),
     ``algorithm`` (markov: also ``regions``, connected regions with random walks, the start
     of the distributed algorithm), ``robots`` (0 = fewest meeting the constraints, walks only), ``objective``
-    and ``seed`` (markov), ``graph_latency`` (r(v) for .graph maps)."""
+    and ``seed`` (markov), ``graph_latency`` (r(v) for .graph maps); walks for noisy travel: ``risk`` (> 0:
+    the first plan keeps every vertex's violation probability under it, latency.robustness) with
+    ``speed_cv``, ``stop_rate``, ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
+    of ``persmon plan``) as the first plan instead of planning."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("persmon_planner", **kwargs)
@@ -37,6 +40,13 @@ class PlannerNode(Node):
         self.seed = int(self.declare_parameter("seed", 0).value)
         self.graph_latency = float(self.declare_parameter("graph_latency", 0.0).value)
         self.replan_algorithm = str(self.declare_parameter("replan_algorithm", "latency-walks").value)
+        # walks for noisy travel (latency.robustness): risk > 0 plans the first plan for that violation probability
+        self.risk = float(self.declare_parameter("risk", 0.0).value)
+        self.speed_cv = float(self.declare_parameter("speed_cv", 0.0).value)
+        self.stop_rate = float(self.declare_parameter("stop_rate", 0.0).value)
+        self.stop_mean = float(self.declare_parameter("stop_mean", 0.0).value)
+        self.risk_runs = int(self.declare_parameter("risk_runs", 1000).value)
+        self.plan_file = str(self.declare_parameter("plan_file", "").value)  # publish this walk plan first
         self.inst_pub = self.create_publisher(String, topics.INSTANCE, latched_qos())
         self.plan_pub = self.create_publisher(String, topics.PLAN, latched_qos())
         self.status_sub = subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
@@ -57,6 +67,19 @@ class PlannerNode(Node):
             self.inst = None
             return
         self.inst_pub.publish(wrap(InstanceMsg(document=instance_to_dict(self.inst))))
+        if self.plan_file:
+            from ..plans import plan_to_walks
+
+            try:
+                with open(self.plan_file) as fh:
+                    plan = Plan.from_json(fh.read())
+                plan_to_walks(self.inst, plan)  # every id checked against the instance
+            except (OSError, MessageError, InstanceError, ValueError) as exc:
+                self.get_logger().error(f"plan_file {self.plan_file!r}: {exc}; publishing nothing")
+                return
+            plan.plan_id, plan.start_time = self.plan_id, 0.0
+            self.publish_plan(plan)
+            return
         self.publish_plan(self.make_plan(list(range(self.robots)) if self.robots else None))
 
     def make_plan(self, robot_ids: list[int] | None, start_time: float = 0.0) -> Plan | None:
@@ -82,6 +105,17 @@ class PlannerNode(Node):
                         "total_reward": ev["total_reward"]}
                 plan = markov_to_plan(self.inst, pols, info=info, plan_id=self.plan_id, start_time=start_time,
                                       robot_ids=robot_ids)
+            elif self.risk > 0 and self.plan is None:  # the first plan; re-plans use replan_algorithm
+                from ..latency.robustness import NoiseModel, plan_latency_robust
+
+                rp = plan_latency_robust(self.inst, self.algorithm or "tsp-spacing",
+                                         NoiseModel(self.speed_cv, self.stop_rate, self.stop_mean), self.risk,
+                                         robots=n_robots, seed=self.seed, runs=self.risk_runs)
+                info = {"algorithm": self.algorithm or "tsp-spacing", "risk": self.risk, "inflation": rp.inflation,
+                        "robots_nominal": rp.robots_nominal,
+                        "max_violation_probability": rp.robustness["max_violation_probability"]}
+                plan = walks_to_plan(self.inst, rp.walks, info=info, plan_id=self.plan_id, start_time=start_time,
+                                     robot_ids=robot_ids)
             else:
                 from ..latency.planners import plan_latency
 
