@@ -1,0 +1,43 @@
+"""persmon demo --motion base: robots drive base_sim processes in their namespaces, end to end."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from persmon_msgs_json import Plan
+from persmon_planner.instance import load_instance
+from persmon_planner.plans import plan_to_walks
+from persmon_planner.scenario import default_instance_path
+from persmon_robot.motion import WalkMotion
+
+
+def test_base_demo_runs_end_to_end(tmp_path):
+    out = tmp_path / "demo"
+    exe = Path(sys.executable).parent / "persmon"
+    p = subprocess.run([str(exe), "demo", "--motion", "base", "--speed-cv", "0.2", "--duration", "500",
+                        "--speed", "50", "--out", str(out), "--timeout", "200"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    m = re.search(r"base motion: (\d+) of (\d+) gaps", p.stdout)
+    assert m and int(m.group(2)) > 20, p.stdout
+    inst = load_instance(default_instance_path())
+    plan = Plan.from_json(json.loads((out / "summary.json").read_text())["plan"])
+    rows = list(csv.DictReader(open(out / "visits.csv")))
+    for k, w in plan_to_walks(inst, plan).items():  # every robot went round its walk in order, on noisy times
+        got = [r for r in rows if int(r["robot"]) == k]
+        want = WalkMotion(inst, w).visits(0.0, 1000.0)
+        assert len(got) >= 5
+        assert [inst.idx(r["vertex"]) for r in got] == want.vertex[:len(got)].tolist(), k
+        arr = np.array([float(r["arrive"]) for r in got])
+        dep = np.array([float(r["depart"]) for r in got])
+        assert np.allclose(dep, np.maximum(arr, want.depart[:len(got)]))  # schedule keeping
+        assert not np.allclose(arr, want.arrive[:len(got)])  # the noise is there
+    logs = out / "logs"
+    assert "base motion on /robot_0/goal_pose, /robot_0/odom" in (logs / "persmon_robot_0.log").read_text()
