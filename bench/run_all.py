@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = ["latency.py", "stochastic.py", "game.py", "online.py"]
+SCRIPTS = ["latency.py", "stochastic.py", "game.py", "online.py", "execution.py"]
 
 
 def main(argv: list[str]) -> int:
