@@ -84,14 +84,17 @@ def main() -> int:
             print(f"| {name} | {cv:g} | {nominal.robots} | {fmt(ev['max_violation_probability'])} | "
                   f"{'-' if rob is None else rob} | {'-' if infl is None else f'{infl:g}'} | {fmt(pr)} |", flush=True)
     inst, walks = n60
-    times = []
+    times, cpu = [], []
     for rep in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         evaluate_robustness(inst, walks, NoiseModel(0.2, 0.01, 5.0), runs=1000, seed=rep)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     print(f"\nMonte Carlo run time, n = 60 plan ({len(walks)} robots), 1000 runs, speed_cv 0.2 with halts: "
-          f"best {min(times):.2f} s, median {sorted(times)[1]:.2f} s of 3 (target < 5 s)")
+          f"wall best {min(times):.2f} s, median {sorted(times)[1]:.2f} s; CPU best {min(cpu):.2f} s "
+          f"(target < 5 s; wall time depends on the machine's load)")
     raw["mc_runtime_s"] = times
+    raw["mc_cpu_s"] = cpu
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"execution{'_quick' if args.quick else ''}.json").write_text(json.dumps(raw, indent=1, default=str))
     return 0

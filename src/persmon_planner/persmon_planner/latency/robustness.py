@@ -67,12 +67,14 @@ class NoiseModel:
         length = np.asarray(length, dtype=float)
         if self.speed_cv > 0:
             mu, sigma = self.lognormal
-            move = length * rng.lognormal(mu, sigma, size=length.shape)
+            move = length * np.exp(mu + sigma * rng.standard_normal(length.shape))
         else:
             move = length.copy()
         if self.stop_rate > 0 and self.stop_mean > 0:
             k = rng.poisson(self.stop_rate * move)
-            move = move + rng.gamma(k, self.stop_mean)  # a sum of k exponentials; shape 0 gives 0
+            m = k > 0
+            if m.any():  # a sum of k exponentials, drawn only where there are halts
+                move[m] += rng.gamma(k[m], self.stop_mean)
         return move
 
 
@@ -155,6 +157,11 @@ def gaps_per_vertex(inst: Instance, streams: list[RobotStream], sims: list[tuple
                 D.append(dep[:, cols])
         if not A:
             out[v] = np.empty((0, 0))
+            continue
+        if len(A) == 1:  # one robot: its visits are in order already (arrive <= depart <= next arrive)
+            a, d = A[0], D[0]
+            ok = (a >= 0) & (a <= horizon)
+            out[v] = np.where(ok[:, 1:] & ok[:, :-1], a[:, 1:] - d[:, :-1], np.nan)
             continue
         a, d = np.concatenate(A, axis=1), np.concatenate(D, axis=1)
         ok = (a >= 0) & (a <= horizon)
