@@ -10,6 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH_MAPS = ROOT.parent / "shared" / "benchmarks" / "patrolling_sim_maps"
+sys.path.insert(0, str(ROOT / "tests"))  # tests/reference: the independent simulations, importable everywhere
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_LOG_DIR", str(ROOT / "out" / "ros_log"))
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)

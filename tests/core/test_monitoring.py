@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference import timed_walks as ref
 
 from persmon_planner.instance.generate import draw_latency_constraints, random_knn_instance
+from persmon_planner.instance.io import instance_to_dict
 from persmon_planner.latency.planners import plan_latency
-from persmon_planner.latency.walks import _common_period, expand, latency
+from persmon_planner.latency.walks import expand
 from persmon_planner.monitoring import LatencyTracker, RobotWatch, expected_gaps
 from persmon_planner.plans import walks_to_plan
 from persmon_robot.motion import JoinedMotion, WalkMotion
@@ -20,8 +22,12 @@ def planned():
 
 
 def test_tracker_from_out_of_order_visits_equals_exact(planned):
+    """The robots' motion and the monitor's bookkeeping together against the reference simulation."""
     inst, walks = planned
-    H = _common_period([expand(inst, w).period for w in walks])
+    doc = instance_to_dict(inst)
+    robots = [ref.Robot([inst.ids[v] for v in w.vertices], w.holds, w.phase) for w in walks]
+    periods = [ref.period(ref.Graph(doc, ref.library_tie(inst)), r) for r in robots]
+    H = float(ref.common_period(periods))
     tr = LatencyTracker(inst.n)
     rng = np.random.default_rng(0)
     rows = []
@@ -32,7 +38,8 @@ def test_tracker_from_out_of_order_visits_equals_exact(planned):
         k, v, a, d = rows[i]
         tr.add(v, a, d, k)
     st = tr.stats(2 * H + 1)
-    assert np.allclose(st["max"], latency(inst, walks))
+    truth = ref.latency(doc, robots, ref.library_tie(inst))  # integer lengths: ties
+    assert np.allclose(st["max"], [ref.as_float(truth[vid]) for vid in inst.ids])
 
 
 def test_expected_gaps_and_watch(planned):

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from reference import timed_walks as ref
 
 from persmon_msgs_json import Plan
 from persmon_planner.instance import load_instance
@@ -37,7 +38,11 @@ def test_killed_robot_is_detected_and_the_patrol_recovers(tmp_path):
     assert new.plan_id >= 1 and sorted(r.robot for r in new.robots) == [0, 1]
     rec = s["recovery"]
     assert rec["every_vertex_visited_after"]
-    assert rec["observed_max_latency"] == pytest.approx(rec["predicted_max_latency"], abs=1e-6)
+    # the new plan as the robots received it, simulated by the reference: its steady-state latency
+    doc = json.loads(default_instance_path().read_text())
+    truth = ref.latency(doc, ref.robots_from_plan(new.to_dict()), ref.library_tie(inst))
+    assert rec["observed_max_latency"] == pytest.approx(max(ref.as_float(x) for x in truth.values()), abs=1e-6)
+    assert rec["predicted_max_latency"] == pytest.approx(rec["observed_max_latency"], abs=1e-6)
     assert "after re-plan" in p.stdout
 
 

@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from reference import timed_walks as ref
 
 from persmon_msgs_json import LatencyReport, Plan, topics
 from persmon_planner.instance import load_instance, save_instance
 from persmon_planner.instance.generate import draw_latency_constraints, random_knn_instance
-from persmon_planner.latency.walks import _common_period, expand
 from persmon_planner.nodes.monitor_node import MonitorNode
 from persmon_planner.nodes.planner_node import PlannerNode
-from persmon_planner.plans import evaluate_walk_plan, plan_to_walks
 from persmon_robot.robot_node import RobotNode
 
 from .rostest import visits_drained
@@ -46,10 +46,13 @@ def test_monitor_max_latency_equals_offline_evaluation(ros, tmp_path, algorithm)
     reports = ros.listen(topics.LATENCY)
     planner, monitor = start_patrol(ros, str(path), algorithm, 0)
     plan = planner.plan
-    offline = evaluate_walk_plan(inst, plan)
-    periods = [expand(inst, w).period for w in plan_to_walks(inst, plan).values()]
-    H = _common_period(periods)
-    horizon = 2 * H + max(periods) + 1
+    doc = json.loads(path.read_text())
+    # the reference: the plan as it went over the wire, simulated event by event (no library code)
+    truth = ref.latency(doc, ref.robots_from_plan(plan.to_dict()), ref.library_tie(inst))
+    g = ref.Graph(doc, ref.library_tie(inst))
+    periods = [ref.period(g, r) for r in ref.robots_from_plan(plan.to_dict())]
+    H = float(ref.common_period(periods))
+    horizon = 2 * H + float(max(periods)) + 1
     robots = [n for n in ros.nodes if isinstance(n, RobotNode)]
     ros.run_clock(horizon, dt=horizon / 60,  # deliberately coarse clock ticks
                   settle=visits_drained(robots, monitor))
@@ -58,9 +61,10 @@ def test_monitor_max_latency_equals_offline_evaluation(ros, tmp_path, algorithm)
         len(monitor.tracker), [(r.sent, len(r.outbox), r.t_done) for r in robots])
     rep = monitor.report(ros.t)
     got = {str(v.vertex): v.maximum for v in rep.vertices}
-    for vid, pred in offline["latency"].items():
-        assert got[vid] == pytest.approx(pred, abs=1e-6), vid
-    assert rep.violations == [] and offline["feasible"], [
+    for vid, exp in truth.items():
+        assert got[str(vid)] == pytest.approx(ref.as_float(exp), abs=1e-6), vid
+    assert all(exp <= g.latency[g.pos[vid]] for vid, exp in truth.items() if g.latency[g.pos[vid]] is not None)
+    assert rep.violations == [], [
         (v.vertex, v.current, v.constraint, v.maximum) for v in rep.vertices if v.vertex in rep.violations]
     assert reports, "monitor published no latency report"
     LatencyReport.from_json(reports[-1])  # what it publishes is valid
@@ -94,12 +98,11 @@ def test_robot_visits_are_exact_under_coarse_clock(ros):
     ros.spin_until(lambda: robot.segments != [])
     ros.run_clock(200.0, dt=37.3)
     ros.spin(0.2)
+    doc = json.loads(Path(planner.instance_path).read_text())
+    mine = [r for r in ref.robots_from_plan(planner.plan.to_dict()) if r.name == 1]
     inst = load_instance(planner.instance_path)
-    walk = plan_to_walks(inst, planner.plan)[1]
-    from persmon_robot.motion import WalkMotion
-
-    b = WalkMotion(inst, walk).visits(0.0, 200.0)
+    run = ref.simulate(ref.Graph(doc, ref.library_tie(inst)), mine, 0, 200)  # the reference robot, moved edge by edge
     got = [json.loads(v) for v in visits]
-    assert [inst.idx(g["vertex"]) for g in got] == b.vertex.tolist()
-    assert np.allclose([g["arrive"] for g in got], b.arrive)
+    assert [str(g["vertex"]) for g in got] == [str(doc["vertices"][v]["id"]) for _, v, _, _ in run.visits]
+    assert np.allclose([(g["arrive"], g["depart"]) for g in got], [(float(a), float(d)) for *_, a, d in run.visits])
     assert all(g["robot"] == 1 for g in got)
