@@ -130,7 +130,8 @@ def test_reference_pass_through_by_hand():
 
 
 def test_reference_holds_phases_and_a_shared_vertex_by_hand():
-    """Two robots on the line, both through b.  Robot 0 walks a(hold 1) -> b -> a: at a on [0, 1], b at 3, back at a at 5: period 5.
+    """Two robots on the line, both through b.  Robot 0 walks a(hold 1) -> b -> a: at a on [0, 1],
+    b at 3, back at a at 5: period 5.
     Robot 1 walks c(hold 2) -> b -> c, phase 1: base c on [0, 2], b at 5, c at 8, period 8;
     robot time = base - 1, so b at 4, 12, 20, ...  Robot 0 is at b at 3, 8, 13, ...
     Merged at b over the lcm 40: arrivals 3,4,8,12,13,18,20,23,28,33,36,38 and period: the largest gap
