@@ -36,3 +36,107 @@ def fig31():
     return instance_from_dict({"name": "fig31", "vertices": [{"id": "a"}, {"id": "b"}, {"id": "c"}],
                                "edges": [{"source": "a", "target": "b", "length": 1},
                                          {"source": "a", "target": "c", "length": 1}]})
+
+
+# ----------------------------------------------------------------------------- hypothesis profiles
+# CI: the same examples every run (a failure reproduces); dev: random, with the blob to replay it.
+from hypothesis import settings as _hsettings  # noqa: E402
+
+_hsettings.register_profile("ci", derandomize=True, print_blob=True, deadline=None)
+_hsettings.register_profile("dev", print_blob=True, deadline=None)
+_hsettings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci" if os.environ.get("CI") else "dev"))
+
+
+# ----------------------------------------------------------------------------- stale install
+PACKAGES = ("persmon_msgs_json", "persmon_planner", "persmon_robot")
+
+
+def _digest(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def stale_install(root: Path = ROOT) -> list[str]:
+    """Files of src/ whose installed copy in this interpreter's prefix differs or is missing: the
+    modules and package data, the lib/<pkg>/ executables and share/<pkg>/package.xml (the tests
+    import the non-editable install, so an edit without ``make`` would test stale code)."""
+    import importlib.util
+
+    out = []
+    for pkg in PACKAGES:
+        src = root / "src" / pkg
+        spec = importlib.util.find_spec(pkg)
+        if spec is None or not spec.submodule_search_locations:
+            out.append(f"{pkg}: not installed")
+            continue
+        inst = Path(list(spec.submodule_search_locations)[0]).resolve()
+        if inst == (src / pkg).resolve():
+            continue  # run against src/ (PYTHONPATH): nothing can be stale
+        pairs = [(f, inst / f.relative_to(src / pkg)) for f in (src / pkg).rglob("*")
+                 if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc"]
+        pairs += [(f, Path(sys.prefix) / "lib" / pkg / f.name) for f in (src / "scripts").glob("*") if f.is_file()]
+        pairs.append((src / "package.xml", Path(sys.prefix) / "share" / pkg / "package.xml"))
+        for a, b in pairs:
+            if not b.is_file() or _digest(a) != _digest(b):
+                out.append(str(a.relative_to(root)))
+    return out
+
+
+def pytest_configure(config) -> None:
+    if os.environ.get("PERSMON_ALLOW_STALE") or not (ROOT / "src").is_dir():
+        return
+    bad = stale_install()
+    if bad:
+        raise pytest.UsageError(
+            f"the installed persmon packages in {sys.prefix} differ from src/ ({len(bad)} files, e.g. "
+            f"{', '.join(bad[:3])}): run `make venv` (or `make test`), which reinstalls them; "
+            "PERSMON_ALLOW_STALE=1 skips this check")
+
+
+# ----------------------------------------------------------------------------- ROS domain per test
+DOMAINS = range(101, 231)  # 0-232 are valid on Linux; 0-100 left to hand-run demos and `make demo`
+_next_domain = [os.getpid() % len(DOMAINS)]
+
+
+def acquire_domain():
+    """(domain id, open lock file) for the first id not held by any process, round-robin from where
+    the last one was taken (a per-process offset to start), locked with flock; None if all are held."""
+    import fcntl
+
+    for k in range(len(DOMAINS)):
+        dom = DOMAINS[(_next_domain[0] + k) % len(DOMAINS)]
+        fh = open(f"/tmp/persmon-ros-domain-{dom}.lock", "a+")  # noqa: SIM115 - held by the caller
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _next_domain[0] = (_next_domain[0] + k + 1) % len(DOMAINS)
+        return dom, fh
+    return None
+
+
+def release_domain(fh) -> None:
+    import fcntl
+
+    fcntl.flock(fh, fcntl.LOCK_UN)
+    fh.close()
+
+
+@pytest.fixture(autouse=True)
+def ros_domain(monkeypatch):
+    """Every test runs in a ROS domain no other test (of this run or another pytest on the machine)
+    holds: ids are locked with flock on /tmp/persmon-ros-domain-<id>.lock for the test's duration,
+    tried round-robin, so successive tests use different domains and a leftover node cannot talk
+    into the next test.  Subprocesses inherit it through the environment."""
+    got = acquire_domain()
+    if got is None:
+        pytest.fail(f"every ROS domain in {DOMAINS} is held by another test run")
+    dom, fh = got
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(dom))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    try:
+        yield dom
+    finally:
+        release_domain(fh)
