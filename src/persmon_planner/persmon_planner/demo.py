@@ -78,30 +78,68 @@ def wait_ready(out: Path, specs, timeout: float) -> bool:
     return False
 
 
+def _own_group() -> None:
+    """In the child before exec: a session (and process group) of its own, so the caller's terminal
+    signals and its timeout reach the demo, which stops the nodes itself; and (Linux) SIGTERM when
+    the demo dies, even by SIGKILL, so no node outlives it."""
+    os.setsid()
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def launch(specs, out: Path) -> list[tuple[str, subprocess.Popen]]:
-    """Start each node as a process (its console script), logs in ``out/logs``."""
+    """Start each node as a process (its console script) in its own process group, logs in
+    ``out/logs``.  If one fails to start, the ones already started are stopped."""
     bindir = Path(sys.executable).parent
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    procs = []
-    for s in specs:
-        exe = bindir / s.script
-        cmd = [str(exe) if exe.exists() else s.script] + s.ros_args()
-        log = open(out / "logs" / f"{s.name}.log", "w")
-        procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env())))
+    procs: list[tuple[str, subprocess.Popen]] = []
+    try:
+        for s in specs:
+            exe = bindir / s.script
+            cmd = [str(exe) if exe.exists() else s.script] + s.ros_args()
+            with open(out / "logs" / f"{s.name}.log", "w") as log:
+                procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
+                                                       preexec_fn=_own_group)))
+    except BaseException:
+        stop(procs)
+        raise
     return procs
 
 
+def _signal_group(p: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(p.pid, sig)  # the node and anything it started
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 def stop(procs: list[tuple[str, subprocess.Popen]], grace: float = 10.0) -> None:
+    """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``."""
     for _, p in procs:
         if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+            _signal_group(p, signal.SIGINT)
     t0 = time.monotonic()
     for _, p in procs:
         try:
             p.wait(timeout=max(0.1, grace - (time.monotonic() - t0)))
         except subprocess.TimeoutExpired:
-            p.kill()
+            pass
+    for _, p in procs:
+        _signal_group(p, signal.SIGKILL)  # also what a node left behind in its group
+        if p.poll() is None:
             p.wait()
+
+
+class _Terminated(Exception):
+    """SIGTERM/SIGHUP to the demo: unwinds like an exception so the nodes are stopped on the way out."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise _Terminated(signal.Signals(signum).name)
 
 
 def read_visits(path: Path, inst) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -122,6 +160,42 @@ def _sim_time(out: Path) -> float:
         return 0.0
 
 
+def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
+               procs: list[tuple[str, subprocess.Popen]]) -> int:
+    """Start the nodes into ``procs`` (the caller stops them) and wait for the clock's end."""
+    # every node but the clock first; the clock starts once they all hold the plan, so no robot
+    # misses the start of simulated time however slowly its process comes up
+    procs += launch([s for s in specs if s.executable != "clock"], out)
+    if not wait_ready(out, specs, timeout=min(60.0, args.timeout)):
+        print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
+        return 1
+    procs += launch([s for s in specs if s.executable == "clock"], out)
+    clock = next(p for name, p in procs if name == "persmon_clock")
+    victim = None
+    if args.lose_robot is not None:
+        if not 0 <= args.lose_robot < robots:
+            print(f"persmon demo: --lose-robot: no robot {args.lose_robot} (robots 0..{robots - 1})", file=sys.stderr)
+            return 2
+        victim = next(p for name, p in procs if name == f"persmon_robot_{args.lose_robot}")
+    stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
+    lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
+    t0 = time.monotonic()
+    while clock.poll() is None:
+        if victim is not None and victim.poll() is None and _sim_time(out) >= lose_at:
+            victim.kill()
+            print(f"persmon demo: killed robot {args.lose_robot} at t~{_sim_time(out):g}", flush=True)
+        if time.monotonic() - t0 > args.timeout:
+            print("persmon demo: timed out waiting for the simulated clock", file=sys.stderr)
+            return 1
+        dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
+        if dead:
+            print(f"persmon demo: node(s) exited early: {dead} (see {out / 'logs'})", file=sys.stderr)
+            return 1
+        time.sleep(0.2)
+    time.sleep(1.0)  # let the last visits reach the monitor
+    return 0
+
+
 def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tuple[int, dict | None]:
     """Start the nodes (the clock last, once the others hold the plan), run until the clock's
     ``stop_at``, optionally kill a robot on the way, stop everything.  Returns the exit code and
@@ -129,44 +203,23 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
     out.mkdir(parents=True, exist_ok=True)
     for f in ("summary.json", "visits.csv"):
         (out / f).unlink(missing_ok=True)
-    # every node but the clock first; the clock starts once they all hold the plan, so no robot
-    # misses the start of simulated time however slowly its process comes up
-    procs = launch([s for s in specs if s.executable != "clock"], out)
-    if not wait_ready(out, specs, timeout=min(60.0, args.timeout)):
-        print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
-        stop(procs)
-        return 1, None
-    procs += launch([s for s in specs if s.executable == "clock"], out)
-    clock = next(p for name, p in procs if name == "persmon_clock")
-    victim = None
-    if args.lose_robot is not None:
-        if not 0 <= args.lose_robot < robots:
-            print(f"persmon demo: --lose-robot: no robot {args.lose_robot} (robots 0..{robots - 1})", file=sys.stderr)
-            stop(procs)
-            return 2, None
-        victim = next(p for name, p in procs if name == f"persmon_robot_{args.lose_robot}")
-    stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
-    lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
-    t0 = time.monotonic()
+    old_handlers = {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    procs: list[tuple[str, subprocess.Popen]] = []
     code = 0
     try:
-        while clock.poll() is None:
-            if victim is not None and victim.poll() is None and _sim_time(out) >= lose_at:
-                victim.kill()
-                print(f"persmon demo: killed robot {args.lose_robot} at t~{_sim_time(out):g}", flush=True)
-            if time.monotonic() - t0 > args.timeout:
-                print("persmon demo: timed out waiting for the simulated clock", file=sys.stderr)
-                code = 1
-                break
-            dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
-            if dead:
-                print(f"persmon demo: node(s) exited early: {dead} (see {out / 'logs'})", file=sys.stderr)
-                code = 1
-                break
-            time.sleep(0.2)
-        time.sleep(1.0)  # let the last visits reach the monitor
-    finally:
-        stop(procs)
+        code = _supervise(args, specs, out, robots, procs)
+    except (_Terminated, KeyboardInterrupt) as exc:
+        print(f"persmon demo: interrupted ({exc.__class__.__name__} {exc}); stopping the nodes", file=sys.stderr)
+        code = 130
+    finally:  # every way out: normal end, timeout, a node dying, an exception, SIGINT/SIGTERM/SIGHUP
+        held = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:  # a second signal must not cut the stopping short
+            stop(procs)
+        finally:
+            for sig, h in {**held, **old_handlers}.items():  # the handlers from before the demo
+                signal.signal(sig, h)
+    if code in (2, 130) or (code and not procs):
+        return code, None
     summary_path = out / "summary.json"
     if not summary_path.exists():
         print(f"persmon demo: the monitor wrote no summary (see {out / 'logs'})", file=sys.stderr)
@@ -198,7 +251,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
           flush=True)
     code, s = run_processes(args, specs, out, robots)
     if s is None:
-        return 1
+        return code or 1
     summary_path = out / "summary.json"
     first = Plan.from_json(s["plans"][0])
     f0 = evaluate_markov(inst, [MarkovPolicy(v, P) for v, P in plan_to_chains(inst, first).values()])
@@ -282,7 +335,7 @@ def run_demo(args: argparse.Namespace) -> int:
           f"{duration:g} sim s at {args.speed:g}x; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)
     if summary is None:
-        return 1
+        return code or 1
     summary_path = out / "summary.json"
     plan = Plan.from_json(summary["plan"])
     pred = evaluate_walk_plan(inst, plan)

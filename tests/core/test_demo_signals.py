@@ -1,0 +1,75 @@
+"""``persmon demo`` leaves no node behind: SIGTERM mid-run, and SIGKILL (the caller's timeout)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+
+def children(pid: int) -> set[int]:
+    """Direct children of ``pid`` from /proc."""
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(d.name))
+    return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def start_demo(tmp_path: Path) -> tuple[subprocess.Popen, set[int]]:
+    """A long demo; returns once every node process (clock included) runs."""
+    exe = Path(sys.executable).parent / "persmon"
+    p = subprocess.Popen([str(exe), "demo", "--duration", "100000", "--speed", "20", "--out", str(tmp_path / "d"),
+                          "--timeout", "300"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    end = time.monotonic() + 120
+    kids: set[int] = set()
+    while time.monotonic() < end and p.poll() is None:
+        kids = children(p.pid)
+        if len(kids) >= 5 and (tmp_path / "d" / "logs" / "persmon_clock.log").exists():  # 2 robots + 3 nodes
+            break
+        time.sleep(0.2)
+    assert p.poll() is None and len(kids) >= 5, (kids, p.poll())
+    return p, kids
+
+
+def wait_gone(pids: set[int], timeout: float = 30.0) -> set[int]:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and any(alive(q) for q in pids):
+        time.sleep(0.2)
+    return {q for q in pids if alive(q)}
+
+
+def test_sigterm_to_the_demo_stops_every_node(tmp_path):
+    p, kids = start_demo(tmp_path)
+    os.kill(p.pid, signal.SIGTERM)
+    out, _ = p.communicate(timeout=60)
+    assert p.returncode == 130, out
+    assert "interrupted" in out
+    assert wait_gone(kids) == set(), out
+
+
+def test_sigkill_to_the_demo_leaves_no_orphan(tmp_path):
+    """What ``subprocess.run(timeout=...)`` does to it: the nodes get SIGTERM from the kernel (parent death)."""
+    p, kids = start_demo(tmp_path)
+    p.kill()
+    p.wait(timeout=30)
+    left = wait_gone(kids)
+    for q in left:  # do not leak them into the next test, but fail
+        os.kill(q, signal.SIGKILL)
+    assert left == set()
