@@ -1,4 +1,10 @@
-"""In-process ROS test harness: a Context per test, one executor, the test drives /clock."""
+"""In-process ROS test harness: a Context per test, one executor, the test drives /clock.
+
+Progress is explicit, never a fixed wall interval: at each clock step the harness spins until
+every node has received the new simulated time, runs each node's timer callback once on it (the
+nodes' timers are wall-clock polls of simulated time, see ``run_clock``), then spins until the
+caller's ``settle`` condition holds, with a generous wall limit that fails the test loudly.
+"""
 
 from __future__ import annotations
 
@@ -44,8 +50,8 @@ class RosHarness:
     def publish_clock(self, t: float) -> None:
         self.t = t
         msg = Clock()
-        msg.clock.sec = int(t)
-        msg.clock.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
+        # from the rounded nanoseconds: t = 378.99999999999983 is 379 s, not 378 s + (1e9 % 1e9) ns
+        msg.clock.sec, msg.clock.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
         self.clock_pub.publish(msg)
 
     def spin(self, seconds: float) -> None:
@@ -53,7 +59,7 @@ class RosHarness:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.005)
 
-    def spin_until(self, cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+    def spin_until(self, cond: Callable[[], bool], timeout: float = 30.0) -> bool:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if cond():
@@ -61,22 +67,44 @@ class RosHarness:
             self.executor.spin_once(timeout_sec=0.01)
         return cond()
 
-    def run_clock(self, t_end: float, dt: float, spin_per_step: float = 0.03,
-                  settle: Callable[[], bool] | None = None, settle_timeout: float = 20.0) -> None:
-        """Advance simulated time to ``t_end`` in steps of ``dt`` (coarse ticks on purpose).
+    def step(self, t: float, settle: Callable[[], bool] | None = None, timeout: float = 60.0) -> None:
+        """Publish simulated time ``t``; spin until every node's clock reads ``t``; run every node's
+        timer callbacks once at ``t`` (so each node acts at every step, however fast the machine);
+        spin until ``settle`` holds.  Raises TimeoutError after ``timeout`` wall seconds."""
+        self.publish_clock(t)
 
-        ``settle``: after each step, keep spinning until it holds (e.g. every visit published so
-        far has been received), so a slow machine cannot let a reader's queue overflow: all nodes
-        share this one thread, and a burst bigger than a reader's history would be dropped by
-        DDS's in-process delivery.
+        def seen() -> bool:
+            return all(n.get_clock().now().nanoseconds * 1e-9 >= t - 1e-9 for n in self.nodes)
+
+        if not self.spin_until(seen, timeout=timeout):
+            late = [n.get_name() for n in self.nodes if n.get_clock().now().nanoseconds * 1e-9 < t - 1e-9]
+            raise TimeoutError(f"sim t={t:g}: /clock not received within {timeout:g} wall s by {late}")
+        for n in self.nodes:
+            for tmr in n.timers:
+                tmr.callback()
+        if settle is not None and not self.spin_until(settle, timeout=timeout):
+            raise TimeoutError(f"sim t={t:g}: settle condition not reached within {timeout:g} wall s")
+
+    def run_clock(self, t_end: float, dt: float, settle: Callable[[], bool] | None = None,
+                  timeout: float = 60.0) -> None:
+        """Advance simulated time to ``t_end`` in steps of ``dt`` (coarse ticks on purpose), each step
+        with :meth:`step`'s explicit progress condition.
+
+        The nodes' timers are wall-clock polls of simulated time on purpose: everything they decide
+        (heartbeats, reports, loss and token timeouts, the attacker's decision) compares simulated
+        times, and the robots must keep flushing their queued visits while the clock stands still
+        (after ``stop_at``), which a sim-time timer would not do.  So progress per simulated second
+        is made machine-independent here, by ticking every node at every step, not by changing
+        their clock.
+
+        ``settle`` (e.g. every visit published so far has been received): all nodes share this one
+        thread, and a burst bigger than a reader's history would be dropped by DDS's in-process
+        delivery.
         """
         t = self.t
         while t < t_end:
             t = min(t + dt, t_end)
-            self.publish_clock(t)
-            self.spin(spin_per_step)
-            if settle is not None:
-                self.spin_until(settle, timeout=settle_timeout)
+            self.step(t, settle=settle, timeout=timeout)
 
     def close(self) -> None:
         for n in self.nodes:

@@ -47,9 +47,9 @@ def test_attacker_decides_and_monitor_reports(ros, psi, L, T, expect_attack):
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
     ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
     assert ros.spin_until(lambda: robot.segments and attacker.spec is not None and monitor.inst is not None)
-    ros.run_clock(T + 300.0, dt=5.0, spin_per_step=0.01)
-    ros.spin(0.5)
-    assert attacker.decision is not None
+    ros.run_clock(T + 300.0, dt=5.0)
+    assert ros.spin_until(lambda: attacker.decision is not None and any(
+        json.loads(d).get("kind") == "attack" for d in dets))
     assert attacker.decision.renege is (not expect_attack)
     outs = [Detection.from_json(d) for d in dets]
     attack_msgs = [d for d in outs if d.kind == "attack"]

@@ -44,7 +44,7 @@ def test_detections_agree_with_f_on_4_9_1_instance(ros):
     assert ros.spin_until(lambda: monitor.events is not None)
     horizon = 40_000.0
     robots = [n for n in ros.nodes if isinstance(n, RobotNode)]
-    ros.run_clock(horizon, dt=400.0, spin_per_step=0.05,
+    ros.run_clock(horizon, dt=400.0,
                   settle=visits_drained(robots, monitor))
     ok = ros.spin_until(lambda: len(monitor.tracker) == sum(r.sent for r in robots), timeout=180)
     assert ok, (len(monitor.tracker), [r.sent for r in robots])

@@ -46,7 +46,7 @@ def test_policies_follow_a_change_of_arrival_rates(ros):
     # psi only: at rarely visited vertices only psi E[L] is identified (GapEstimator's docstring)
     inst, robots, monitor, status, drained = start_team(ros, P("estimate_threshold", 0.5),
                                                          P("estimate_durations", False))
-    ros.run_clock(1500.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(1500.0, dt=10.0, settle=drained)
     assert all(r.agent.converged for r in robots), [r.agent.stats for r in robots]
     before = [robots[k].agent.policy for k in range(2)]
     # the three least covered vertices become thirty times as eventful
@@ -58,7 +58,7 @@ def test_policies_follow_a_change_of_arrival_rates(ros):
     # with the rates unchanged, 1500 s of switching chains raised no alarm (visit-based exposure)
     assert not [s for s in status[:n_status] if json.loads(s)["event"] == "params"]
     monitor.set_true_arrivals(psi.tolist())
-    ros.run_clock(5000.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(5000.0, dt=10.0, settle=drained)
     params = [json.loads(s) for s in status[n_status:] if json.loads(s)["event"] == "params"]
     assert params, "no new parameters published after the change"
     est = np.array([params[-1]["data"]["psi"][str(inst.ids[j])] for j in range(inst.n)])
@@ -85,7 +85,7 @@ def test_duration_scale_is_learnt_and_reaches_the_robots(ros):
     from persmon_planner.online import with_duration_scales
 
     inst, robots, monitor, status, drained = start_team(ros)
-    ros.run_clock(1000.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(1000.0, dt=10.0, settle=drained)
     n_status = len(status)
     assert not [s for s in status[:n_status] if json.loads(s)["event"] == "params"]  # nothing changed yet
     visits = np.bincount(np.asarray(monitor.tracker.vertex, dtype=int), minlength=inst.n)
@@ -93,7 +93,7 @@ def test_duration_scale_is_learnt_and_reaches_the_robots(ros):
     scale = np.ones(inst.n)
     scale[hot] = 2.5
     monitor.set_true_durations(scale.tolist())
-    ros.run_clock(9000.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(9000.0, dt=10.0, settle=drained)
     params = [json.loads(s) for s in status[n_status:] if json.loads(s)["event"] == "params"]
     assert params, "no new parameters published after the change"
     got = np.array([params[-1]["data"]["duration_scale"][str(inst.ids[j])] for j in range(inst.n)])
@@ -115,9 +115,9 @@ def test_scheduled_change_of_the_truth(ros):
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
     ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
     assert ros.spin_until(lambda: monitor.events is not None)
-    ros.run_clock(150.0, dt=10.0, spin_per_step=0.01)
+    ros.run_clock(150.0, dt=10.0)
     assert np.allclose(monitor.events.model.psi, inst.psi)
-    ros.run_clock(300.0, dt=10.0, spin_per_step=0.01)
+    ros.run_clock(300.0, dt=10.0)
     assert np.allclose(monitor.events.model.psi, 3.0 * inst.psi)
     assert [d.support_max for d in monitor.events.model.durations] == pytest.approx(
         [2.0 * d.support_max for d in inst.durations])

@@ -97,7 +97,7 @@ def test_robot_visits_are_exact_under_coarse_clock(ros):
     visits = ros.listen(topics.VISITS)
     ros.spin_until(lambda: robot.segments != [])
     ros.run_clock(200.0, dt=37.3)
-    ros.spin(0.2)
+    assert ros.spin_until(lambda: robot.t_done >= 200.0 and not robot.outbox and len(visits) == robot.sent)
     doc = json.loads(Path(planner.instance_path).read_text())
     mine = [r for r in ref.robots_from_plan(planner.plan.to_dict()) if r.name == 1]
     inst = load_instance(planner.instance_path)

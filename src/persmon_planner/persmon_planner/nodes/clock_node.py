@@ -49,13 +49,18 @@ class ClockNode(Node):
         if self.stop_at and t >= self.stop_at:
             t = self.stop_at
             self.done = True
-        msg = Clock()
-        msg.clock.sec = int(t)
-        msg.clock.nanosec = int(round((t - int(t)) * 1e9)) % 1_000_000_000
-        self.pub.publish(msg)
+        self.pub.publish(clock_message(t))
         if self.done:
             self.get_logger().info(f"clock: reached stop_at={self.stop_at}")
             raise SystemExit(0)
+
+
+def clock_message(t: float) -> Clock:
+    """/clock at ``t`` s, split from the rounded nanoseconds (t = 2.9999999999999996 is 3 s, where
+    ``int(t)`` s + ``round(frac * 1e9) % 1e9`` ns would be 2 s: time going back by a second)."""
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    return msg
 
 
 def main(args: list[str] | None = None) -> int:
