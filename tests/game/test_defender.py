@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from persmon_planner.game.attacker import rule_53
 from persmon_planner.game.defender import (
@@ -41,16 +42,60 @@ def test_attack_probability_matches_sampled_attackers_using_rule_53(small_spec, 
     assert abs(att - pa) < 4 * np.sqrt(pa * (1 - pa) / k)
 
 
-def test_objectives(small_spec, small_chain):
-    u, x = payoffs(small_spec, small_chain)
+def triangle_spec(L: int = 1):
+    """A unit triangle, phi = (1, 2, 3), psi = 10, rho = 4 (worked case below)."""
+    from persmon_planner.game.spec import GameSpec
+
+    lg = np.ones((3, 3))
+    np.fill_diagonal(lg, np.inf)
+    return GameSpec(lengths=lg, phi=np.array([1.0, 2.0, 3.0]), L=L, psi=10.0, rho=4.0)
+
+
+def test_objectives_on_a_worked_case():
+    """Unit triangle, L = 1: a robot that leaves i is back at i no sooner than 2 > L, so attacking the
+    vertex it just left always succeeds, whatever the chain: u_ii = phi_i, with zero variance at every
+    T.  Rule (5.3) attacks for every Lambda (threshold inf), at the best such pair (2, 2): P(attack)
+    = 1, f_inf = -x_22 = phi_2 = 3; the worst x is x_22 = -3, so f_lim = -1 * (-3) = 3.  With
+    L = 2 and the cycle 0 -> 1 -> 2 -> 0 the robot is back at 2 at time 3 > 2 but reaches 0 at 1, 1 at 2:
+    u_22 = 3 still wins, and the pairs (2, 0), (2, 1) are certain captures: x_20 = x_21 = rho = 4."""
+    spec = triangle_spec()
     model = DefenderModel(T=UniformInt(20, 60), Lambda=Uniform(0.0, 10.0))
-    assert np.isclose(objective_lim(small_spec, small_chain, model),
-                      -attack_probability(small_spec, small_chain, model) * x.min())
-    i, j = np.unravel_index(np.argmax(u), u.shape)
-    assert objective_inf(small_spec, small_chain) == -x[i, j]
-    # a point mass at Lambda = 0 attacks whenever some u > 0
+    for P in (np.array([[0, .5, .5], [.5, 0, .5], [.5, .5, 0]]), np.array([[0, .9, .1], [.3, 0, .7], [.6, .4, 0]])):
+        assert attack_probability(spec, P, model) == pytest.approx(1.0, abs=1e-12)
+        assert objective_inf(spec, P) == 3.0
+        assert objective_lim(spec, P, model) == pytest.approx(3.0, abs=1e-12)
+    cyc = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=float)
+    spec2 = triangle_spec(L=2)
+    u, x = payoffs(spec2, cyc)
+    assert np.allclose(np.diag(u), [1, 2, 3]) and x[2, 0] == x[2, 1] == 4.0
+    assert objective_inf(spec2, cyc) == 3.0
+    # a point mass at Lambda = 0 attacks whenever some u > 0: here always
     m0 = DefenderModel(T=UniformInt(20, 20), Lambda=Uniform(0.0, 0.0))
-    assert attack_probability(small_spec, small_chain, m0) == float((u > 0).any())
+    assert attack_probability(spec2, cyc, m0) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_objective_lim_is_the_simulated_defender_loss(small_spec, small_chain):
+    """f_lim of (5.6) against attackers drawn from the model: each draws (T, Lambda), applies rule (5.3)
+    to the true u and var(T), and if it attacks the defender is charged its worst payoff -min x
+    (the bound (5.6) takes); the mean charge is f_lim within 4 standard errors."""
+    model = DefenderModel(T=UniformInt(20, 60), Lambda=Uniform(0.0, 10.0))
+    u, x = payoffs(small_spec, small_chain)
+    var = defender_variance(small_spec, small_chain, np.arange(20, 61))
+    rng = np.random.default_rng(8)
+    k = 3000
+    loss = np.array([(-x.min() if not rule_53(u, var[t - 20], lam).renege else 0.0)
+                     for t, lam in zip(rng.integers(20, 61, k), rng.uniform(0, 10, k))])
+    f = objective_lim(small_spec, small_chain, model)
+    assert abs(loss.mean() - f) < 4 * loss.std(ddof=1) / np.sqrt(k) + 1e-12, (loss.mean(), f)
+    # f_inf: the defender's loss when the attacker (Lambda = 0, knowing P) plays its best pair
+    i, j = np.unravel_index(np.argmax(u), u.shape)
+    from persmon_planner.game.attacker import attack_outcome, outcome_payoffs
+    from persmon_planner.game.estimation import simulate_walk
+
+    pd = [outcome_payoffs(small_spec, attack_outcome(simulate_walk(small_chain, small_spec.lengths, int(i),
+                                                                   small_spec.L, rng), int(j), int(i), 0.0,
+                                                     small_spec.L), int(j))[1] for _ in range(3000)]
+    assert abs(-np.mean(pd) - objective_inf(small_spec, small_chain)) < 4 * np.std(pd, ddof=1) / np.sqrt(3000)
 
 
 def test_mc_variance_objective_is_deterministic_and_close_to_delta(small_spec, small_chain):

@@ -16,12 +16,22 @@ def test_success_probability_matches_path_enumeration(small_spec, small_chain, b
         assert np.allclose(S, B, atol=1e-12), L
 
 
-def test_payoff_formulas(small_spec, small_chain):
-    u, x = payoffs(small_spec, small_chain)
-    S = success_probability(small_chain, small_spec.lengths, small_spec.L)
-    phi = small_spec.phi
-    assert np.allclose(u, phi[None, :] * S - small_spec.psi * (1 - S))
-    assert np.allclose(x, -phi[None, :] * S + small_spec.rho * (1 - S))
+def test_payoffs_on_a_worked_case():
+    """Path 0 - 1 - 2 with unit edges, L = 2, the walk that goes 1 -> 0 or 2 with 1/2 and back.
+    Leaving 0: at 1 at time 1 (capture of 1), at 0 or 2 at time 2 with 1/2 each: C[0] = (1/2, 1, 1/2).
+    Leaving 1: at 0 or 2 at time 1, back at 1 at 2: C[1] = (1/2, 1, 1/2).  Same for 2 by symmetry.
+    u = phi_j (1 - C) - psi C and x = -phi_j (1 - C) + rho C with phi = (4, 2, 6), psi = 3, rho = 5."""
+    from persmon_planner.game.spec import GameSpec
+
+    lg = np.full((3, 3), np.inf)
+    lg[0, 1] = lg[1, 0] = lg[1, 2] = lg[2, 1] = 1.0
+    spec = GameSpec(lengths=lg, phi=np.array([4.0, 2.0, 6.0]), L=2, psi=3.0, rho=5.0)
+    P = np.array([[0, 1, 0], [0.5, 0, 0.5], [0, 1, 0]])
+    u, x = payoffs(spec, P)
+    C = np.array([[.5, 1, .5]] * 3)
+    assert np.allclose(success_probability(P, lg, 2), 1 - C)
+    assert np.allclose(u, [[0.5, -3, 1.5]] * 3)  # 4/2 - 3/2, -3, 6/2 - 3/2
+    assert np.allclose(x, [[0.5, 5, -0.5]] * 3)  # -4/2 + 5/2, 5, -6/2 + 5/2
 
 
 def test_simulated_attack_payoffs_agree_with_u_and_x(small_spec, small_chain):

@@ -47,9 +47,20 @@ def test_cycle_cover_covers_with_short_cycles(seed):
     cyc = cycle_cover(D, verts, lam)
     assert sorted(v for c in cyc for v in c) == verts
     assert all(tour_length(D, c) <= lam + 1e-9 for c in cyc)
-    # never more than the trivial bound of one cycle per vertex, and the
-    # counting bound of the docstring: 4 l(T)/lam + components
-    assert len(cyc) <= len(verts)
+    # the docstring's counting bound, per threshold component c (u, v share a cycle only if
+    # D[u,v] + D[v,u] <= lam): at most 4 l(T_c)/lam + 1 cycles with l(T_c) <= 2 MST(c) (the tour is
+    # no longer than the shortcut doubled MST); and at least one cycle per component
+    from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+    sub = D[np.ix_(verts, verts)]
+    ncomp, lab = connected_components((sub + sub.T <= lam).astype(int), directed=False)
+    bound = 0.0
+    for c in range(ncomp):
+        idx = np.nonzero(lab == c)[0]
+        mst = minimum_spanning_tree(np.where(sub[np.ix_(idx, idx)] > 0, sub[np.ix_(idx, idx)], 0)).sum()
+        bound += np.floor(4 * 2 * mst / lam) + 1
+    assert ncomp <= len(cyc) <= bound, (ncomp, len(cyc), bound)
+    assert all(len({int(lab[verts.index(v)]) for v in c}) == 1 for c in cyc)  # no cycle spans two components
 
 
 def test_far_clusters_get_separate_cycles():

@@ -117,11 +117,22 @@ def test_approx_needs_at_most_four_robots_per_mccp_cycle(seed):
     assert plan_latency(inst, "approx").robots <= plan.robots  # Remark 3.3.4 only ever helps
 
 
-@pytest.mark.parametrize("start", ["random", "min-r"])
-def test_start_rule_and_seed(start):
+def test_start_rule_and_seed():
+    """``min-r``: the first walk starts at the vertex with the smallest r(v) (3.4.2: the most urgent
+    first).  ``random``: the start follows the seed (over 12 seeds more than one first vertex
+    occurs), the same seed gives the same plan, and every plan meets every r(v) by the exact
+    evaluator."""
     rng = np.random.default_rng(5)
-    L, r = random_tiny(rng, 5)
+    L, r = random_tiny(rng, 6)
     inst = instance_from_matrix(L, r)
-    a = plan_latency(inst, "orienteering-greedy", seed=3, start=start)
-    b = plan_latency(inst, "orienteering-greedy", seed=3, start=start)
-    assert [w.vertices for w in a.walks] == [w.vertices for w in b.walks]
+    first = plan_latency(inst, "orienteering-greedy", seed=3, start="min-r").walks[0]
+    assert first.vertices[0] == int(np.argmin(inst.r))
+    starts = set()
+    for seed in range(12):
+        a = plan_latency(inst, "orienteering-greedy", seed=seed, start="random")
+        assert np.all(latency(inst, a.walks) <= inst.r + 1e-9), seed
+        starts.add(a.walks[0].vertices[0])
+        if seed == 3:
+            b = plan_latency(inst, "orienteering-greedy", seed=3, start="random")
+            assert [w.vertices for w in a.walks] == [w.vertices for w in b.walks]
+    assert len(starts) > 1, starts
