@@ -76,13 +76,29 @@ def test_cli_json_end_to_end_small(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     for k in ("P_lim", "P_inf"):
         r = res[k]
-        assert 0 <= r["renege_fraction"] <= 1
+        # every attacker reneges, is captured or succeeds; the fractions are counts out of 8
+        assert r["renege_fraction"] + r["capture_fraction"] + r["success_fraction"] == pytest.approx(1.0)
+        assert all(abs(8 * r[k] - round(8 * r[k])) < 1e-9 for k in ("renege_fraction", "capture_fraction"))
         assert r["mean_attacker_payoff"] == -r["mean_defender_payoff"]  # psi = rho: zero sum
         assert r["attackers"] == 8 and np.allclose(np.array(r["chain"]).sum(axis=1), 1, atol=1e-5)
         assert sum(map(sum, r["table_count"])) == 8
-        assert 0 <= r["other_models"]["bayes"]["renege_fraction"] <= 1
-    assert res["P_lim"]["f_lim"] <= res["P_start"]["f_lim"] + 1e-9  # the search never worsens f
-    assert res["P_inf"]["f_inf"] <= res["P_start"]["f_inf"] + 1e-9
+        bayes = r["other_models"]["bayes"]["renege_fraction"]
+        assert abs(8 * bayes - round(8 * bayes)) < 1e-9 and 0 <= bayes <= 1
+    # the reported objectives are those of the returned chains (recomputed here from the chain), and
+    # the searches found better chains than their start
+    from persmon_planner.game.defender import DefenderModel, objective_inf, objective_lim
+    from persmon_planner.game.instances import chapter5_instance
+    from persmon_planner.game.spec import GameSpec, Uniform, UniformInt
+
+    spec = GameSpec.from_instance(chapter5_instance(1, seed=3), L=8, psi=5.0, rho=5.0)  # --seed 3
+    dm = DefenderModel(T=UniformInt(90, 110), Lambda=Uniform(0.0, 10.0))
+    P_lim, P_inf = np.array(res["P_lim"]["chain"]), np.array(res["P_inf"]["chain"])
+    assert objective_lim(spec, P_lim / P_lim.sum(axis=1, keepdims=True), dm) == pytest.approx(
+        res["P_lim"]["f_lim"], abs=1e-4)
+    assert objective_inf(spec, P_inf / P_inf.sum(axis=1, keepdims=True)) == pytest.approx(
+        res["P_inf"]["f_inf"], abs=1e-4)
+    assert res["P_lim"]["f_lim"] < res["P_start"]["f_lim"] - 1e-6
+    assert res["P_inf"]["f_inf"] < res["P_start"]["f_inf"] - 1e-6
     assert fig.exists() and fig.stat().st_size > 1000
     from persmon_planner.game.cli import format_text
 

@@ -30,13 +30,37 @@ class RosHarness:
         self.clock_pub = self.driver.create_publisher(Clock, "/clock", 10)
         self.executor.add_node(self.driver)
         self.nodes: list[Node] = []
+        self.handled = 0  # subscription callbacks run in the nodes under test
         self.received: dict[str, list[str]] = {}
         self.t = 0.0
 
     def add(self, node: Node) -> Node:
+        """Add ``node``; its subscription callbacks are counted, so the harness can tell when the
+        messages in flight have all been handled (:meth:`quiesce`)."""
         self.nodes.append(node)
+        for sub in node.subscriptions:
+            sub.callback = self._counted(sub.callback)
         self.executor.add_node(node)
         return node
+
+    def _counted(self, cb: Callable) -> Callable:
+        def run(msg) -> None:
+            self.handled += 1
+            cb(msg)
+        return run
+
+    def quiesce(self, quiet: int = 2, timeout: float = 60.0) -> bool:
+        """Spin until ``quiet`` successive short spins handled no message: what the nodes sent each
+        other (replies to replies included) has been delivered and handled."""
+        end = time.monotonic() + timeout
+        still = 0
+        while time.monotonic() < end:
+            before = self.handled
+            self.executor.spin_once(timeout_sec=0.002)
+            still = still + 1 if self.handled == before else 0
+            if still >= quiet:
+                return True
+        return False
 
     def listen(self, topic: str, qos=10) -> list[str]:
         buf: list[str] = []
@@ -68,9 +92,10 @@ class RosHarness:
         return cond()
 
     def step(self, t: float, settle: Callable[[], bool] | None = None, timeout: float = 60.0) -> None:
-        """Publish simulated time ``t``; spin until every node's clock reads ``t``; run every node's
-        timer callbacks once at ``t`` (so each node acts at every step, however fast the machine);
-        spin until ``settle`` holds.  Raises TimeoutError after ``timeout`` wall seconds."""
+        """Publish simulated time ``t``; spin until every node's clock reads ``t``; then node by node
+        (in the order added: producers first) run its timer callbacks once at ``t`` (so each node
+        acts at every step, however fast the machine), and spin until the messages it sent have
+        been handled and ``settle`` holds.  Raises TimeoutError after ``timeout`` wall seconds."""
         self.publish_clock(t)
 
         def seen() -> bool:
@@ -82,8 +107,10 @@ class RosHarness:
         for n in self.nodes:
             for tmr in n.timers:
                 tmr.callback()
-        if settle is not None and not self.spin_until(settle, timeout=timeout):
-            raise TimeoutError(f"sim t={t:g}: settle condition not reached within {timeout:g} wall s")
+            if not self.quiesce(timeout=timeout):
+                raise TimeoutError(f"sim t={t:g}: messages still flowing after {timeout:g} wall s")
+            if settle is not None and not self.spin_until(settle, timeout=timeout):
+                raise TimeoutError(f"sim t={t:g}: settle condition not reached within {timeout:g} wall s")
 
     def run_clock(self, t_end: float, dt: float, settle: Callable[[], bool] | None = None,
                   timeout: float = 60.0) -> None:

@@ -47,7 +47,8 @@ def test_attacker_decides_and_monitor_reports(ros, psi, L, T, expect_attack):
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
     ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
     assert ros.spin_until(lambda: robot.segments and attacker.spec is not None and monitor.inst is not None)
-    ros.run_clock(T + 300.0, dt=5.0)
+    # the attacker decides on what it has heard: every visit the robot sent reaches it before it ticks
+    ros.run_clock(T + 300.0, dt=5.0, settle=lambda: not robot.outbox and len(attacker.seen) == robot.sent)
     assert ros.spin_until(lambda: attacker.decision is not None and any(
         json.loads(d).get("kind") == "attack" for d in dets))
     assert attacker.decision.renege is (not expect_attack)
