@@ -81,3 +81,51 @@ def test_attacker_decides_and_monitor_reports(ros, psi, L, T, expect_attack):
     # the attack started when the robot left vertex i, after the observation window
     i = inst.idx(res["when"])
     assert any(v == i and a == start for v, a in zip(tr.vertex, tr.arrive)) and start >= T
+
+
+# ----------------------------------------------------------------------------- rule (5.3) by hand
+# Path 0 -1- 1 -2- 2, phi = (4, 2, 6).  The robot is seen at 0, 1, 0, 1, 0, 1, 2, 1, 0 at times
+# 0, 1, 2, 3, 4, 5, 7, 9, 10: in (0, 10] it leaves 1 four times, three times to 0, once to 2, so the
+# MLE row of 1 is (3/4, 0, 1/4); rows 0 and 2 have one neighbour each.
+PATH = {"name": "path3", "vertices": [{"id": 0, "weight": 4}, {"id": 1, "weight": 2}, {"id": 2, "weight": 6}],
+        "edges": [{"source": 0, "target": 1, "length": 1}, {"source": 1, "target": 2, "length": 2}]}
+SEEN = [(0, 0.0), (1, 1.0), (0, 2.0), (1, 3.0), (0, 4.0), (1, 5.0), (2, 7.0), (1, 9.0), (0, 10.0)]
+
+
+def decide_on_fixed_observation(ros, **params):
+    from persmon_msgs_json import Visit
+
+    attacker = ros.add(AttackerNode(context=ros.context, parameter_overrides=[
+        P(k, v) for k, v in {"T": 10.0, "rho": 5.0, "seed": 1, **params}.items()]))
+    ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=PATH)))
+    assert ros.spin_until(lambda: attacker.spec is not None)
+    pub = ros.publisher(topics.VISITS, stream_qos())
+    for v, a in SEEN:
+        pub.publish(wrap(Visit(robot=0, vertex=v, arrive=a, depart=a)))
+    assert ros.spin_until(lambda: len(attacker.seen) == len(SEEN))
+    ros.run_clock(13.0, dt=1.0)
+    assert ros.spin_until(lambda: attacker.decision is not None)
+    return attacker.decision
+
+
+@pytest.mark.parametrize("model", ["mle", "bayes"])
+def test_attacker_rule_53_by_hand_attacks_where_no_capture_is_possible(ros, model):
+    """L = 3: a robot leaving 2 is back at 2 at the earliest at 2 + 2 = 4 > L, so S(2, 2) = 1 under every
+    chain: u_22 = phi_2 = 6 with variance 0 (for the Bayesian attacker too: no posterior draw can
+    change it).  Every other pair is below: leaving 0 or 1 the robot reaches 2 within 3 with
+    probability 1/4 (u = 6 * 3/4 - 3/4 = 3.75), and 0 and 1 are reached with probability >= 3/4.
+    Rule (5.3) with Lambda = 4: attack-when(2, 2), score 6."""
+    d = decide_on_fixed_observation(ros, L=3, psi=3.0, Lambda=4.0, model=model)
+    assert (d.renege, d.vertex_j, d.when_i) == (False, 2, 2)
+    assert d.expected_payoff == pytest.approx(6.0, abs=1e-9) and d.variance == pytest.approx(0.0, abs=1e-9)
+    assert d.score == pytest.approx(6.0, abs=1e-9)
+
+
+def test_attacker_rule_53_by_hand_reneges_when_every_payoff_is_negative(ros):
+    """L = 4, psi = 100: now leaving 2 the robot is back at 2 at time 4 with probability 1/4, and every
+    u_ij is negative; the best pairs are (0, 2) and (2, 2) with u = 6 * 3/4 - 100 / 4 = -20.5 (leaving 0:
+    at 1 at time 1, at 2 at time 3 with probability 1/4), so with Lambda = 0 the attacker reneges with
+    score -20.5."""
+    d = decide_on_fixed_observation(ros, L=4, psi=100.0, Lambda=0.0, model="mle")
+    assert d.renege and d.vertex_j == 2 and d.when_i in (0, 2)
+    assert d.score == pytest.approx(-20.5, abs=1e-9) and d.expected_payoff == pytest.approx(-20.5, abs=1e-9)
