@@ -87,3 +87,93 @@ def test_bad_plan_vertex(tmp_path):
                              "robots": [{"robot": 0, "walk": [0, 99], "holds": [0, 0]}]}))
     p = run("evaluate", DEFAULT, str(f))
     assert p.returncode == 2 and "robots[0].walk[1]: unknown vertex 99" in p.stderr
+
+
+TRIANGLE_GRAPH = """3
+100
+100
+0.5
+1
+2
+
+0
+10
+10
+2
+1
+E
+20
+2
+N
+40
+
+1
+50
+10
+2
+0
+W
+20
+2
+NW
+30
+
+2
+10
+90
+2
+0
+S
+40
+1
+SE
+30
+"""
+
+
+def test_graph_map_with_weight_and_side_file(tmp_path, capsys):
+    """A patrolling_sim .graph map (triangle, edge costs 20, 30, 40): ``--graph-latency`` and
+    ``--graph-weight`` apply to every vertex, the side file overrides vertex 2.  r = 200 everywhere:
+    one robot on the tour of length 90; the side file's r(2) = 80 needs two robots spaced 45 apart,
+    and its weight 7 makes the max weighted latency 7 * 45 (2.5 * 90 without it)."""
+    g = tmp_path / "tri.graph"
+    g.write_text(TRIANGLE_GRAPH)
+    side = tmp_path / "side.json"
+    side.write_text(json.dumps({"vertices": {"2": {"latency": 80, "weight": 7}}}))
+    cases = [((), 1, 90.0, 2.5 * 90, 200.0), (("--graph-side", str(side)), 2, 45.0, 7 * 45.0, 80.0)]
+    for extra, robots, lat, weighted, r2 in cases:
+        opts = ["--graph-latency", "200", "--graph-weight", "2.5", *extra]
+        plan = tmp_path / "plan.json"
+        assert main(["plan", "latency", str(g), "--algorithm", "tsp-spacing", *opts, "-o", str(plan)]) == 0
+        capsys.readouterr()
+        assert main(["evaluate", str(g), str(plan), *opts]) == 0
+        ev = json.loads(capsys.readouterr().out)
+        assert ev["robots"] == robots and ev["latency"] == {"0": lat, "1": lat, "2": lat}, ev
+        assert ev["max_weighted_latency"] == pytest.approx(weighted)
+        assert ev["constraint"] == {"0": 200.0, "1": 200.0, "2": r2} and ev["feasible"]
+
+
+def test_generate_stochastic_plan_markov_best_and_evaluate_chains(tmp_path, capsys):
+    """``generate stochastic`` draws the 4.9.1 fields; ``plan markov --start best`` keeps the better of
+    the default start and Algorithm 4's tours, so its f is at least each of theirs (same seed);
+    ``evaluate`` on the chains file reports that f, and the detection per vertex adds up to it."""
+    ev_path = tmp_path / "ev.json"
+    assert main(["generate", "stochastic", "--n", "6", "--seed", "2", "-o", str(ev_path)]) == 0
+    doc = json.loads(ev_path.read_text())
+    assert len(doc["vertices"]) == 6
+    for v in doc["vertices"]:
+        assert 1 <= v["weight"] <= 10 and v["arrival"] == 1.0
+        assert v["duration"]["type"] == "uniform" and v["duration"]["low"] == 0 and 10 <= v["duration"]["high"] <= 20
+    f = {}
+    for start in ("random", "orienteering-tours", "best"):
+        out = tmp_path / f"chains-{start}.json"
+        assert main(["plan", "markov", str(ev_path), "--robots", "2", "--start", start, "--seed", "1",
+                     "-o", str(out)]) == 0
+        capsys.readouterr()
+        assert main(["evaluate", str(ev_path), str(out)]) == 0
+        ev = json.loads(capsys.readouterr().out)
+        assert ev["kind"] == "markov" and ev["robots"] == 2
+        assert ev["expected_reward"] == pytest.approx(json.loads(out.read_text())["info"]["expected_reward"])
+        f[start] = ev["expected_reward"]
+    assert f["best"] >= max(f["random"], f["orienteering-tours"]) - 1e-9, f
+    assert f["best"] == pytest.approx(max(f["random"], f["orienteering-tours"])), f

@@ -128,3 +128,27 @@ def test_bad_change_factor_is_refused_at_start(ros):
     monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
         P("change_at", 200.0), P("change_duration_factor", -1.0)]))
     assert monitor.change_at == 0.0  # logged and disabled, the node keeps running
+
+
+def test_true_psi_and_durations_through_the_parameter_service(ros):
+    """What ``ros2 param set /persmon_monitor true_psi "[...]"`` does: the parameter callback changes the
+    events' true rates (and ``true_duration_scale`` their durations); bad values are refused with the
+    reason and change nothing."""
+    inst = random_stochastic_instance(6, seed=4, size=60)
+    monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
+        P("report_period", 50.0), P("loss_timeout", 1e9)]))
+    early = monitor.set_parameters([P("true_psi", [1.0] * inst.n)])[0]
+    assert not early.successful and "no Markov plan" in early.reason
+    ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
+    ros.publisher(topics.PLAN, latched_qos()).publish(wrap(markov_to_plan(inst, region_policies(inst, 2))))
+    assert ros.spin_until(lambda: monitor.events is not None)
+    psi = [0.5 * (k + 1) for k in range(inst.n)]
+    res = monitor.set_parameters([P("true_psi", psi)])[0]
+    assert res.successful and np.allclose(monitor.events.model.psi, psi)
+    res = monitor.set_parameters([P("true_duration_scale", [3.0] * inst.n)])[0]
+    assert res.successful and [d.support_max for d in monitor.events.model.durations] == pytest.approx(
+        [3.0 * d.support_max for d in inst.durations])
+    for bad, needle in (([1.0] * (inst.n - 1), f"expected {inst.n} values"), ([-1.0] * inst.n, ">= 0")):
+        res = monitor.set_parameters([P("true_psi", bad)])[0]
+        assert not res.successful and needle in res.reason, res.reason
+    assert np.allclose(monitor.events.model.psi, psi)  # unchanged by the refused values
