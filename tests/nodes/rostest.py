@@ -43,6 +43,15 @@ class RosHarness:
         self.executor.add_node(node)
         return node
 
+    def pause(self, node: Node) -> None:
+        """Take ``node`` out of the executor (it stops hearing and acting, like a stalled process)."""
+        self.nodes.remove(node)
+        self.executor.remove_node(node)
+
+    def resume(self, node: Node) -> None:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+
     def _counted(self, cb: Callable) -> Callable:
         def run(msg) -> None:
             self.handled += 1

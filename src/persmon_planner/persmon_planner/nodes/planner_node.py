@@ -135,14 +135,21 @@ class PlannerNode(Node):
         if self.kind != "markov":
             from ..latency.planners import plan_latency
 
+            # check=False: the walks are still evaluated exactly (res.latency), but fewer robots may not be
+            # able to meet every r(v), and Algorithm 3's min-max weighted walks are then the best plan
+            # to have, not an error; the violations it leaves are logged and put in the plan's info
             try:
                 res = plan_latency(self.inst, self.replan_algorithm, robots=len(ids), seed=self.seed, check=False)
             except (InstanceError, ValueError) as exc:
                 self.get_logger().error(f"re-planning failed: {exc}")
                 return None
+            over = [str(self.inst.ids[v]) for v in range(self.inst.n) if res.latency[v] > self.inst.r[v] + 1e-9]
+            if over:
+                self.get_logger().warning(f"re-plan for robots {ids}: latency above r(v) at {len(over)} vertices "
+                                          f"({', '.join(over[:5])}{'...' if len(over) > 5 else ''})")
             return walks_to_plan(self.inst, res.walks, plan_id=self.plan_id, start_time=start, robot_ids=ids,
                                  info={"algorithm": res.algorithm, "max_latency": res.info.get("max_latency"),
-                                       "replan_for": ids})
+                                       "replan_for": ids, "violations": over})
         from ..replan import reassign_markov
         from ..stochastic.api import MarkovPolicy
 
