@@ -40,5 +40,33 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
           f"{central:.4f}; ratio {final['f'] / central:.4f}; {len(dist['objective'])} adopted moves, "
           f"{dist['messages']} token messages, {dist['rounds']} rounds")
     assert final["f"] > f0["expected_reward"]
+    # what the robots actually ran, from their recorded visits once the last move has taken effect
+    # (switch delay, then at most a diameter of transit): each robot stays on its reported vertex set,
+    # and f of the chains estimated from its transitions (counted here) is the reported f
+    import csv
+
+    import numpy as np
+
+    settle = final["time"] + 10.0 + float(inst.distance.max()) + 1.0
+    seq: dict[int, list[int]] = {}
+    with open(out / "visits.csv") as fh:
+        for row in csv.DictReader(fh):
+            if float(row["arrive"]) >= settle:
+                seq.setdefault(int(row["robot"]), []).append(inst.idx(row["vertex"]))
+    est = []
+    for rid, vs in final["partition"].items():
+        mine = [inst.idx(v) for v in vs]
+        walk = seq.get(int(rid), [])
+        assert len(walk) > 50, (rid, len(walk), settle)
+        assert set(walk) <= set(mine), (rid, sorted(set(walk) - set(mine)))
+        pos = {v: k for k, v in enumerate(mine)}
+        C = np.zeros((len(mine), len(mine)))
+        for a, b in zip(walk, walk[1:]):
+            C[pos[a], pos[b]] += 1
+        rows = C.sum(axis=1, keepdims=True)
+        est.append(MarkovPolicy(mine, np.where(rows > 0, C / np.maximum(rows, 1), np.eye(len(mine)))))
+    f_hat = evaluate_markov(inst, est)["expected_reward"]
+    print(f"f of the chains estimated from the visits after t={settle:g}: {f_hat:.4f} (reported {final['f']:.4f})")
+    assert abs(f_hat - final["f"]) <= 0.15 * final["f"], (f_hat, final["f"])
     assert final["f"] >= 0.95 * central
     assert (out / "partition.png").stat().st_size > 10_000
