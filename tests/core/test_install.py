@@ -49,15 +49,21 @@ def test_lib_executable_runs_the_node(tmp_path):
     """The lib/<pkg>/planner executable starts the node: on a missing instance it logs and keeps running."""
     exe = Path(sys.prefix) / "lib/persmon_planner/planner"
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_LOG_DIR=str(tmp_path))
-    p = subprocess.Popen([str(exe), "--ros-args", "-p", "instance:=/no/such.json"], stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, text=True, env=env)
-    try:
-        time.sleep(4.0)
-        assert p.poll() is None, "node exited on a bad instance"
+    log = tmp_path / "planner.out"
+    with open(log, "w") as fh:
+        p = subprocess.Popen([str(exe), "--ros-args", "-p", "instance:=/no/such.json"], stdout=fh,
+                             stderr=subprocess.STDOUT, text=True, env=env)
+    try:  # progress made explicit: the node has logged the bad instance (however slow the machine) ...
+        end = time.monotonic() + 90.0
+        while time.monotonic() < end and p.poll() is None and "invalid instance" not in log.read_text():
+            time.sleep(0.2)
+        out = log.read_text()
+        assert "invalid instance '/no/such.json'" in out and "not found" in out, out
+        time.sleep(1.0)  # ... and is still running after it
+        assert p.poll() is None, "node exited on a bad instance: " + log.read_text()
     finally:
         p.send_signal(2)
-        out = p.communicate(timeout=15)[0]
-    assert "invalid instance '/no/such.json'" in out and "not found" in out, out
+        p.wait(timeout=30)
 
 
 @pytest.mark.skipif(shutil.which("colcon") is None and not (Path(sys.prefix) / "bin/colcon").exists(),

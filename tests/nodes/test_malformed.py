@@ -38,12 +38,12 @@ def test_nodes_survive_malformed_messages(ros):
     # a volatile publisher on the latched topics still reaches the (transient-local) subscribers
     pubs[topics.PLAN] = ros.publisher(topics.PLAN, latched_qos())
     pubs[topics.INSTANCE] = ros.publisher(topics.INSTANCE, latched_qos())
-    ros.spin(0.3)
+    assert ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()))
     for doc in BAD:
         for p in pubs.values():
             p.publish(String(data=doc))
-        ros.spin(0.05)
-    ros.spin(0.5)
+        ros.quiesce()
+    assert ros.spin_until(lambda: sum(s.persmon_dropped["dropped"] for s in monitor.subs) >= len(BAD))
     # still alive and still correct: the good state survived, a valid visit is still taken
     n_before = len(monitor.tracker)
     pubs[topics.VISITS].publish(wrap(Visit(robot=0, vertex=monitor.inst.ids[0], arrive=1.0, depart=1.0)))

@@ -37,9 +37,9 @@ def start(ros, tmp_path):
 
 
 def replan(ros, planner, plans, status, beats: list[dict]) -> dict[int, MarkovPolicy]:
-    for data in beats:
+    assert ros.spin_until(lambda: status.get_subscription_count() > 0)
+    for data in beats:  # one reliable keep-all publisher: they arrive before the request below
         status.publish(wrap(Status(event="alive", time=50.0, data=data)))
-    ros.spin(0.3)
     status.publish(wrap(Status(event="replan", time=60.0, data={"robots": [0, 1], "start_time": 60.0})))
     assert ros.spin_until(lambda: plans and Plan.from_json(plans[-1]).plan_id == 1)
     got = Plan.from_json(plans[-1])  # what went out on the topic
