@@ -43,7 +43,7 @@ def test_nodes_survive_malformed_messages(ros):
         for p in pubs.values():
             p.publish(String(data=doc))
         ros.quiesce()
-    assert ros.spin_until(lambda: sum(s.persmon_dropped["dropped"] for s in monitor.subs) >= len(BAD))
+    assert ros.spin_until(lambda: monitor.subs[0].persmon_guard.summary()["refused"] >= len(BAD))
     # still alive and still correct: the good state survived, a valid visit is still taken
     n_before = len(monitor.tracker)
     pubs[topics.VISITS].publish(wrap(Visit(robot=0, vertex=monitor.inst.ids[0], arrive=1.0, depart=1.0)))
