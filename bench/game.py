@@ -12,6 +12,12 @@ L = 3/4 of the MST length (rounded down), phi ~ U[20, 50], psi = rho = 20.  Repo
 
 Usage: ``python bench/game.py [--quick] [--limit S] [--sizes 10,30,50] [--out PATH]`` (finds ``src/`` itself);
 results go to ``bench/out/game.json`` (``game_quick.json`` with ``--quick``).
+
+``python bench/game.py --robust [--quick]``: the robust defender of ``game.robust`` (issue 12) on
+instance 1 (graph seeds 0, 1, 2) and instance 2 (seed 0): P_lim, P_inf and P_robust, then the same
+attackers of every model (oracle, mle, bayes) against every strategy; prints the strategy-by-model
+table and the checks (worst case of P_robust within 2 SE of the others' or below; mle payoff below
+P_lim's), writes ``bench/out/game_robust.json`` (``game_robust_quick.json``).
 """
 
 from __future__ import annotations
@@ -89,14 +95,85 @@ def run_size(n: int, seed: int, limit: float, dm: DefenderModel) -> dict:
     return row
 
 
+ROBUST_RUNS = [  # (label, instance, seed, L, psi, T, thesis numbers v_lim / v_inf)
+    ("instance 1, seed 0", "ch5:1", 0, 8, 5.0, (90, 110), "1.96 / 3.88"),
+    ("instance 1, seed 1", "ch5:1", 1, 8, 5.0, (90, 110), "1.96 / 3.88"),
+    ("instance 1, seed 2", "ch5:1", 2, 8, 5.0, (90, 110), "1.96 / 3.88"),
+    ("instance 2, seed 0", "ch5:2", 0, 10, 20.0, (200, 1000), "25 / 29"),
+]
+
+
+# budgets (attackers, P_lim/P_inf evaluations, CRN attackers, robust evaluations per warm start)
+ROBUST_BUDGET = {"ch5:1": (300, 600, 60, 80), "ch5:2": (200, 400, 40, 50)}
+
+
+def run_robust(quick: bool, out: Path | None, only: list[int] | None = None) -> int:
+    """The runs of ROBUST_RUNS (``only``: their indices; each run also saved alone, so runs can go in
+    parallel processes and ``--only`` with no index re-prints the table from the saved runs)."""
+    from persmon_planner.game.experiment import GameConfig, run_game
+    from persmon_planner.game.instances import resolve_instance
+
+    odir = ROOT / "bench" / "out"
+    odir.mkdir(parents=True, exist_ok=True)
+    todo = range(2) if quick else (range(len(ROBUST_RUNS)) if only is None else only)
+    for idx in todo:
+        label, name, seed, L, psi, T, thesis = ROBUST_RUNS[idx]
+        attackers, evals, ratt, revals = (100, 300, 40, 40) if quick else ROBUST_BUDGET[name]
+        inst = resolve_instance(name, seed=seed)
+        cfg = GameConfig(L=L, psi=psi, rho=psi, T=T, Lambda=(0.0, 10.0), attackers=attackers, seed=seed,
+                         samples=50, max_evals=evals, renege_mc=0, include_start=False, defender="robust",
+                         robust_attackers=ratt, robust_evals=revals)
+        t = time.perf_counter()
+        res = run_game(inst, cfg)
+        for k in ("P_lim", "P_inf", "P_robust"):
+            res[k].pop("attacker_records", None)
+        res.update(label=label, thesis=thesis, wall_s=round(time.perf_counter() - t, 1),
+                   budget={"attackers": attackers, "max_evals": evals, "robust_attackers": ratt,
+                           "robust_evals": revals, "samples": 50})
+        (odir / f"game_robust{'_quick' if quick else ''}-{idx}.json").write_text(json.dumps(res, indent=1) + "\n")
+        print(f"{label}: {res['wall_s']} s", file=sys.stderr)
+    runs = [json.loads(p.read_text()) for p in
+            (odir / f"game_robust{'_quick' if quick else ''}-{i}.json" for i in range(len(ROBUST_RUNS))) if p.exists()]
+    out = out or odir / ("game_robust_quick.json" if quick else "game_robust.json")
+    out.write_text(json.dumps({"runs": runs}, indent=1) + "\n")
+    models = runs[0]["models"]
+    print("| run | strategy | " + " | ".join(f"{m}: renege, payoff" for m in models)
+          + " | worst payoff | thesis v_lim / v_inf | wall s |")
+    print("|---" * (len(models) + 5) + "|")
+    ok_all = True
+    for res in runs:
+        cross = res["cross"]
+        worst = {s: max(cross[s][m]["mean_attacker_payoff"] for m in models) for s in cross}
+        for s in cross:
+            cells = " | ".join(f"{100 * cross[s][m]['renege_fraction']:.0f} %, {cross[s][m]['mean_attacker_payoff']:.2f} "
+                               f"± {cross[s][m]['attacker_payoff_se']:.2f}" for m in models)
+            print(f"| {res['label']} | {s} | {cells} | {worst[s]:.2f} | {res['thesis'] if s == 'P_lim' else ''} | "
+                  f"{res['wall_s'] if s == 'P_lim' else ''} |")
+        se = {s: next(cross[s][m]["attacker_payoff_se"] for m in models
+                      if cross[s][m]["mean_attacker_payoff"] == worst[s]) for s in cross}
+        ok1 = all(worst["P_robust"] <= worst[s] + 2 * np.hypot(se["P_robust"], se[s]) for s in ("P_lim", "P_inf"))
+        ok2 = "mle" not in models or cross["P_robust"]["mle"]["mean_attacker_payoff"] < cross["P_lim"]["mle"][
+            "mean_attacker_payoff"]
+        ok_all &= ok1 and ok2
+        print(f"check {res['label']}: worst case within 2 SE: {ok1}; mle below P_lim: {ok2}", file=sys.stderr)
+    return 0 if ok_all else 1
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--robust", action="store_true", help="the robust defender's strategy-by-model table (issue 12)")
+    ap.add_argument("--only", default=None,
+                    help="with --robust: comma-separated run indices (0-2 instance 1 seeds 0-2, 3 instance 2); "
+                         "empty: only re-print the table from the saved runs")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--limit", type=float, default=None, help="seconds per optimisation (default 600, quick 20)")
     ap.add_argument("--sizes", default=None, help="comma separated n (default 10,30,50; quick 10,30)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
+    if args.robust:
+        only = None if args.only is None else [int(x) for x in args.only.split(",") if x]
+        return run_robust(args.quick, Path(args.out) if args.out else None, only)
     limit = args.limit if args.limit is not None else (20.0 if args.quick else 600.0)
     sizes = [int(s) for s in (args.sizes or ("10,30" if args.quick else "10,30,50")).split(",")]
     dm = DefenderModel(T=UniformInt(200, 1000), Lambda=Uniform(0.0, 10.0))

@@ -12,10 +12,30 @@ vertex abandoned: its S = 1 costs the defender phi_j but frees the robot elsewhe
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .estimation import progress
+
+
+@dataclass
+class OptimResult:
+    """A chain found by the search, its objective value (minimised), cost and value history."""
+
+    P: np.ndarray
+    value: float
+    evaluations: int
+    seconds: float
+    history: list[float] = field(default_factory=list)
+
+
+def irreducible(P: np.ndarray, tol: float = 0.0) -> bool:
+    """True iff the chain has one communicating class (the transition graph is strongly connected)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    return connected_components(csr_matrix(P > tol), directed=True, connection="strong")[0] == 1
 
 
 def direct_search(
@@ -23,15 +43,12 @@ def direct_search(
     time_limit: float | None = None, seed: int = 0, label: str = "", gamma_min: float = 1e-3,
     require_irreducible: bool = True,
 ):
-    """Minimise ``objective`` by Algorithm 5 from ``P0``; returns ``defender.OptimResult``."""
+    """Minimise ``objective`` by Algorithm 5 from ``P0``; returns an :class:`OptimResult`."""
     from ..stochastic.direct_search import direct_search as alg5
-    from .defender import OptimResult
 
     def cb(it: int, value: float, gamma: float) -> None:
         if it % 25 == 0:
             progress(f"{label}: iteration {it}, f = {-value:.4f}, gamma = {gamma:.4f}")
-
-    from .defender import irreducible
 
     def f(P: np.ndarray) -> float:
         if require_irreducible and not irreducible(P):

@@ -43,6 +43,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="do not restart each optimisation from the other's result")
     p.add_argument("--starts", type=int, default=1, help="random starting chains per optimisation (best kept)")
     p.add_argument("--time-limit", type=float, default=None, help="seconds per optimisation")
+    p.add_argument("--defender", choices=["thesis", "robust"], default="thesis",
+                   help="robust: also compute P_robust, minimising the worst over --models of the expected "
+                        "attacker payoff (game.robust), and print the strategy-by-model table")
+    p.add_argument("--models", default="oracle,mle,bayes",
+                   help="comma-separated attacker models of the robust defender and its table (default all three)")
+    p.add_argument("--robust-attackers", type=int, default=100,
+                   help="common-random-number attackers per model in the robust objective (default 100)")
+    p.add_argument("--robust-evals", type=int, default=400,
+                   help="objective evaluations per warm start (P_lim, P_inf) of the robust search (default 400)")
     p.add_argument("--figure", default=None,
                    help="figure path (default out/game-<instance>.png, like the demo's out/); 'none' to skip")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -66,8 +75,21 @@ def _fmt_table(res: dict) -> list[str]:
     return out
 
 
+def _fmt_cross(res: dict) -> list[str]:
+    """The strategy-by-model table of ``--defender robust``: renege fraction, mean payoff +- SE."""
+    models = res["models"]
+    out = ["same attackers of every model against every strategy (renege fraction, mean attacker payoff +- SE):",
+           f"{'':10}" + "".join(f"{m:>26}" for m in models) + f"{'worst payoff':>16}"]
+    for name, row in res["cross"].items():
+        cells = "".join(f"{row[m]['renege_fraction']:8.3f}, {row[m]['mean_attacker_payoff']:7.3f} "
+                        f"+- {row[m]['attacker_payoff_se']:5.3f}" for m in models)
+        worst = max(row[m]["mean_attacker_payoff"] for m in models)
+        out.append(f"{name:10}" + cells + f"{worst:16.3f}")
+    return out
+
+
 def format_text(res: dict) -> str:
-    names = [k for k in ("P_lim", "P_inf", "P_start") if k in res]
+    names = [k for k in ("P_lim", "P_inf", "P_robust", "P_start") if k in res]
     rows = [
         ("f (5.6), minimised by P_lim", "f_lim"),
         ("-x at argmax u, min. by P_inf", "f_inf"),
@@ -95,6 +117,8 @@ def format_text(res: dict) -> str:
     if res.get("relative_decrease_attacker_payoff") is not None:
         lines.append(f"relative decrease of the mean attacker payoff (P_inf -> P_lim): "
                      f"{100 * res['relative_decrease_attacker_payoff']:.1f} %")
+    if "cross" in res:
+        lines += _fmt_cross(res)
     lines += _fmt_table(res)
     return "\n".join(lines)
 
@@ -108,6 +132,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--attackers: must be >= 1, got {args.attackers}")
     if args.samples < 2:
         raise ValueError(f"--samples: must be >= 2, got {args.samples}")
+    models = tuple(m.strip() for m in args.models.split(",") if m.strip())
+    bad = [m for m in models if m not in MODELS]
+    if bad or not models:
+        raise ValueError(f"--models: expected a comma-separated subset of {','.join(MODELS)}, got {args.models!r}")
+    if args.robust_attackers < 2:
+        raise ValueError(f"--robust-attackers: must be >= 2, got {args.robust_attackers}")
     T = tuple(int(v) for v in parse_range(args.T, integer=True))
     lam = parse_range(args.lam, integer=False)
     inst = resolve_instance(args.instance, seed=args.seed)
@@ -115,19 +145,23 @@ def run(args: argparse.Namespace) -> int:
                      seed=args.seed, model=args.model, variance=args.variance, samples=args.samples,
                      max_evals=args.max_evals, time_limit=args.time_limit,
                      starts=args.starts, renege_mc=args.renege_mc,
-                     cross_start=not args.no_cross_start, other_models=tuple(args.compare_model))
+                     cross_start=not args.no_cross_start, other_models=tuple(args.compare_model),
+                     defender=args.defender, models=models, robust_attackers=args.robust_attackers,
+                     robust_evals=args.robust_evals)
     res = run_game(inst, cfg)
     if args.figure != "none":
         fig = Path(args.figure or f"out/game-{inst.name}.png")
         fig.parent.mkdir(parents=True, exist_ok=True)
         chains = {"P_inf (hard to attack)": __import__("numpy").array(res["P_inf"]["chain"]),
                   "P_lim (hard to learn and attack)": __import__("numpy").array(res["P_lim"]["chain"])}
+        if "P_robust" in res:
+            chains["P_robust (worst case over models)"] = __import__("numpy").array(res["P_robust"]["chain"])
         plot_strategies(inst, chains, fig, title=res["instance"])
         res["figure"] = str(fig)
         print(f"figure: {fig}", file=sys.stderr)
     if args.json:
         if not args.records:
-            for k in ("P_lim", "P_inf", "P_start"):
+            for k in ("P_lim", "P_inf", "P_robust", "P_start"):
                 res.get(k, {}).pop("attacker_records", None)
         print(json.dumps(res, indent=1))
     else:

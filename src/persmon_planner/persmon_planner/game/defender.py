@@ -16,11 +16,12 @@ numbers (a fixed seed per evaluation) so that f stays a deterministic function o
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
+from ._ds import OptimResult, direct_search, irreducible  # noqa: F401 (irreducible re-exported)
 from .estimation import defender_variance, payoff_variance_mc, progress
 from .payoffs import payoffs
 from .spec import GameSpec, Uniform, UniformInt
@@ -79,15 +80,6 @@ def random_chain(adjacency: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return g / g.sum(axis=1, keepdims=True)
 
 
-@dataclass
-class OptimResult:
-    P: np.ndarray
-    value: float
-    evaluations: int
-    seconds: float
-    history: list[float] = field(default_factory=list)
-
-
 def optimise(
     spec: GameSpec, objective: Callable[[np.ndarray], float], P0: np.ndarray, *, max_evals: int = 3000,
     time_limit: float | None = None, seed: int = 0, label: str = "",
@@ -97,16 +89,6 @@ def optimise(
     Trial chains with more than one communicating class are rejected (see ``_ds``); ``P0`` must be
     irreducible (a random chain on a strongly connected graph is).
     """
-    from ._ds import direct_search
-
     progress(f"{label}: direct search from f = {objective(P0):.4f}")
     return direct_search(objective, P0, spec.adjacency, max_evals=max_evals, time_limit=time_limit, seed=seed,
                          label=label)
-
-
-def irreducible(P: np.ndarray, tol: float = 0.0) -> bool:
-    """True iff the chain has one communicating class (the transition graph is strongly connected)."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    return connected_components(csr_matrix(P > tol), directed=True, connection="strong")[0] == 1

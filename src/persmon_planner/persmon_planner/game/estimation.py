@@ -153,6 +153,30 @@ def _per_row_delta(spec: GameSpec, P: np.ndarray) -> np.ndarray:
     return np.clip(m2 - m1 * m1, 0.0, None)
 
 
+def _per_row_delta_batch(spec: GameSpec, Ps: np.ndarray, chunk: int = 16) -> np.ndarray:
+    """:func:`_per_row_delta` for a batch of chains (B, n, n) -> (B, a, i, j), sensitivities batched."""
+    n = spec.n
+    a, b = np.nonzero(spec.adjacency)
+    m = len(a)
+    h = 1e-5
+    out = np.empty((Ps.shape[0], n, n, n))
+    k = np.arange(m)
+    for s in range(0, Ps.shape[0], chunk):
+        Pc = Ps[s:s + chunk]
+        B = Pc.shape[0]
+        batch = np.repeat(Pc[:, None], 2 * m, axis=1)
+        batch[:, k, a, b] += h
+        batch[:, m + k, a, b] -= h
+        C = passage_cdf(batch.reshape(B * 2 * m, n, n), spec.lengths, spec.L).reshape(B, 2 * m, n, n)
+        G = np.zeros((B, n, n, n, n))
+        G[:, a, b] = -(C[:, :m] - C[:, m:]) / (2 * h)
+        Pw = Pc[:, :, :, None, None]
+        m1 = (Pw * G).sum(axis=2)
+        m2 = (Pw * G * G).sum(axis=2)
+        out[s:s + B] = np.clip(m2 - m1 * m1, 0.0, None)
+    return out
+
+
 def payoff_variance_delta(spec: GameSpec, P: np.ndarray, row_counts: np.ndarray) -> np.ndarray:
     """var(u_ij) (n, n) by the delta method with the Fisher information of a Markov chain.
 

@@ -54,6 +54,10 @@ class GameConfig:
     cross_start: bool = True
     other_models: tuple[str, ...] = ()  # also replay the same attackers with these models (attacker.MODELS)
     renege_mc: int = 300  # replications of simulate.renege_probability_mc (0: skip)
+    defender: Literal["thesis", "robust"] = "thesis"  # "robust": also P_robust (game.robust)
+    models: tuple[str, ...] = ("oracle", "mle", "bayes")  # attacker models of the robust defender and the cross table
+    robust_attackers: int = 100  # CRN attackers per model in the robust objective
+    robust_evals: int = 400  # objective evaluations per warm start of the robust search
     extra: dict = field(default_factory=dict)
 
 
@@ -102,6 +106,10 @@ def run_game(inst: Instance, cfg: GameConfig) -> dict:
                 r.seconds += opt[name].seconds
                 opt[name] = r
     chains = {"P_lim": opt["P_lim"].P, "P_inf": opt["P_inf"].P}
+    robust = None
+    if cfg.defender == "robust":
+        robust, objs = _robust(spec, qT, gL, cfg, {"P_lim": chains["P_lim"], "P_inf": chains["P_inf"]})
+        chains["P_robust"] = robust.P
     if cfg.include_start:
         chains["P_start"] = P0
     arng = np.random.default_rng([cfg.seed, 1])
@@ -122,6 +130,12 @@ def run_game(inst: Instance, cfg: GameConfig) -> dict:
             pm, se = renege_probability_mc(spec, P, qT, gL, cfg.renege_mc, np.random.default_rng([cfg.seed, 3]),
                                            model=cfg.model, variance=cfg.variance, attacker_samples=cfg.samples)
             rep["model_renege_mc"], rep["model_renege_mc_se"] = pm, se
+        if robust is not None and name != "P_start":
+            rep["predicted"] = {m: o.value(P).as_dict() for m, o in objs.items()}
+            rep["worst_case_predicted"] = max(v["payoff"] for v in rep["predicted"].values())
+        if name == "P_robust":
+            rep["optimisation"] = {"evaluations": robust.optim.evaluations, "seconds": round(robust.seconds, 3),
+                                   "value": robust.value, "start": robust.start, "start_values": robust.starts}
         if name in opt:
             rep["optimisation"] = {"evaluations": opt[name].evaluations, "seconds": round(opt[name].seconds, 3),
                                    "value": opt[name].value}
@@ -138,6 +152,11 @@ def run_game(inst: Instance, cfg: GameConfig) -> dict:
         rep["attacker_records"] = records_as_dicts(recs)
         results[name] = rep
     lim, inf = results["P_lim"]["mean_attacker_payoff"], results["P_inf"]["mean_attacker_payoff"]
+    extra = {}
+    if robust is not None:
+        strategies = {k: chains[k] for k in ("P_lim", "P_inf", "P_robust")}
+        extra["models"] = list(cfg.models)
+        extra["cross"] = cross_simulation(spec, strategies, cfg.models, Ts, lams, cfg)
     return {
         "instance": inst.name,
         "n": inst.n,
@@ -148,4 +167,43 @@ def run_game(inst: Instance, cfg: GameConfig) -> dict:
         "relative_decrease_attacker_payoff": float((inf - lim) / inf) if inf != 0 else None,
         "seconds": round(time.perf_counter() - t0, 3),
         **results,
+        **extra,
     }
+
+
+def _robust(spec: GameSpec, qT: UniformInt, gL: Uniform, cfg: GameConfig, starts: dict[str, np.ndarray]):
+    """P_robust (game.robust) from the warm starts, and the per-model objectives it minimised."""
+    from .robust import model_objectives, robust_defender
+
+    objs = model_objectives(spec, qT, gL, cfg.models, attackers=cfg.robust_attackers, seed=cfg.seed,
+                            samples=cfg.samples)
+    r = robust_defender(spec, objs, starts, max_evals=cfg.robust_evals, time_limit=cfg.time_limit, seed=cfg.seed)
+    return r, objs
+
+
+def cross_simulation(
+    spec: GameSpec, strategies: dict[str, np.ndarray], models: tuple[str, ...], Ts: np.ndarray, lams: np.ndarray,
+    cfg: GameConfig,
+) -> dict[str, dict[str, dict]]:
+    """cross[strategy][model]: the same attackers (T_k, Lambda_k and walk seed [seed, 5, k]) of every
+    model against every strategy; renege fraction, mean attacker payoff and its standard error.
+
+    The simulation's random numbers are independent of the robust objective's, so the table is an
+    unbiased check of the optimised chains.
+    """
+    out: dict[str, dict[str, dict]] = {}
+    for name, P in strategies.items():
+        for m in models:
+            recs = [play_attacker(spec, P, int(T), float(lam), np.random.default_rng([cfg.seed, 5, k]), model=m,
+                                  variance=cfg.variance, samples=cfg.samples)
+                    for k, (T, lam) in enumerate(zip(Ts, lams))]
+            ua = np.array([r.attacker_payoff for r in recs])
+            out.setdefault(name, {})[m] = {
+                "renege_fraction": float(np.mean([r.renege for r in recs])),
+                "mean_attacker_payoff": float(ua.mean()),
+                "attacker_payoff_se": float(ua.std(ddof=1) / np.sqrt(len(ua))) if len(ua) > 1 else None,
+                "capture_fraction": float(np.mean([r.status == "captured" for r in recs])),
+            }
+            progress(f"cross {name} x {m}: renege {out[name][m]['renege_fraction']:.3f}, "
+                     f"payoff {ua.mean():.3f}")
+    return out

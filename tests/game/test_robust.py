@@ -1,0 +1,122 @@
+"""The defender's objective per attacker model (common random numbers) and the robust defender (game.robust).
+
+Independent checks: the batched passage recursion against the chapter-4 F_t and brute force;
+the Lambda integration against rule (5.3) on a fine grid; the CRN walks against the robot's law;
+the cached batched moments against ``attacker.payoff_moments``; and each model's predicted renege
+probability and payoff against independently simulated attackers of that model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from persmon_planner.game._ft import batched_passage_cdf, first_passage_cdf
+from persmon_planner.game.attacker import payoff_moments, rule_53
+from persmon_planner.game.defender import irreducible, random_chain
+from persmon_planner.game.estimation import simulate_counts
+from persmon_planner.game.robust import (
+    ModelObjective,
+    attack_measure,
+    model_objectives,
+    observe_counts,
+    robust_defender,
+    worst_case,
+)
+from persmon_planner.game.simulate import play_attacker
+from persmon_planner.game.spec import Uniform, UniformInt
+
+
+def test_batched_passage_matches_chapter4_and_brute_force(small_spec, small_chain, brute_force):
+    rng = np.random.default_rng(0)
+    Ps = np.stack([small_chain] + [random_chain(small_spec.adjacency, rng) for _ in range(5)])
+    fast = batched_passage_cdf(Ps, small_spec.lengths, small_spec.L)
+    ref = first_passage_cdf(Ps, small_spec.lengths, small_spec.L, batched=False)
+    assert np.allclose(fast, ref, atol=1e-12)
+    for i in range(4):
+        for j in range(4):
+            if i != j:
+                assert fast[0, i, j] == pytest.approx(brute_force(small_chain, small_spec.lengths, i, j, small_spec.L))
+
+
+def test_attack_measure_is_rule_53_integrated_over_lambda():
+    """w[p] = P(rule 5.3 attacks with pair p) for Lambda ~ U[0, 10]: a midpoint grid of 1000 Lambdas."""
+    rng = np.random.default_rng(1)
+    G = Uniform(0.0, 10.0)
+    lams = (np.arange(1000) + 0.5) / 100
+    for trial in range(15):
+        m = rng.normal(0, 3, (3, 3))
+        v = np.abs(rng.normal(0, 1, (3, 3))) * (rng.random((3, 3)) < 0.8)  # some zero variances
+        if trial % 3 == 0:  # ties
+            m, v = np.round(m), np.round(v, 1)
+        w = attack_measure(m, v, G)
+        grid = np.zeros(9)
+        for lam in lams:
+            d = rule_53(m, v, lam)
+            if not d.renege:
+                grid[3 * d.when_i + d.vertex_j] += 1 / len(lams)
+        assert np.abs(w - grid).max() < 3e-3  # a few breakpoints, each off by at most 1e-3
+    # a point mass is rule (5.3) at that Lambda
+    m, v = np.array([[1.0, 2.0]]), np.array([[0.1, 1.0]])
+    assert list(attack_measure(m, v, Uniform(3.0, 3.0))) == [1.0, 0.0]
+    assert attack_measure(-m, v, Uniform(0.0, 0.0)).sum() == 0.0
+
+
+def test_crn_walks_have_the_robots_law_and_are_deterministic(small_spec, small_chain):
+    obj = ModelObjective(small_spec, UniformInt(30, 30), Uniform(0, 5), "mle", attackers=400, seed=2)
+    c1 = observe_counts(small_spec, small_chain, obj.crn)
+    assert np.array_equal(c1, observe_counts(small_spec, small_chain, obj.crn))  # a function of P
+    ref = simulate_counts(small_chain, small_spec.lengths, 30, 4000, np.random.default_rng(3))
+    se = np.sqrt(c1.var(axis=0) / 400 + ref.var(axis=0) / 4000) + 1e-9
+    assert (np.abs(c1.mean(axis=0) - ref.mean(axis=0)) < 4 * se).all()  # per edge
+    # piecewise constant in P: a tiny change of one row leaves most walks as they were
+    Q = small_chain.copy()
+    Q[1] = [0.601, 0.0, 0.399, 0.0]
+    same = (observe_counts(small_spec, Q, obj.crn) == c1).all(axis=(1, 2)).mean()
+    assert same > 0.8
+
+
+@pytest.mark.parametrize("model", ["oracle", "mle", "bayes"])
+def test_cached_moments_are_the_attackers(small_spec, small_chain, model):
+    """The objective's batched moments equal what the simulated attacker computes from the same counts."""
+    obj = ModelObjective(small_spec, UniformInt(20, 40), Uniform(0, 10), model, attackers=6, seed=4, samples=30)
+    obj.per_attacker(small_chain)
+    counts = observe_counts(small_spec, small_chain, obj.crn)
+    for k in range(6):
+        key = (b"%d|" % obj.crn.seeds[k] if model == "bayes" else b"") + counts[k].astype(np.int16).tobytes()
+        m, v = obj._cache[key]
+        m2, v2 = payoff_moments(small_spec, counts[k], obj.crn.T[k], model=model, P_true=small_chain, samples=30,
+                                rng=np.random.default_rng(int(obj.crn.seeds[k])))
+        assert np.allclose(m, m2)
+        if model != "oracle":
+            assert np.allclose(v, v2)
+
+
+@pytest.mark.parametrize("model", ["oracle", "mle", "bayes"])
+def test_prediction_matches_simulated_attackers(small_spec, small_chain, model):
+    """Predicted renege probability and expected attacker payoff against 300 simulated attackers of the
+    model (fresh random numbers: their own T, Lambda, walk), within 3 combined standard errors."""
+    qT, gL = UniformInt(10, 20), Uniform(0.0, 3.0)
+    pred = ModelObjective(small_spec, qT, gL, model, attackers=300, seed=5, samples=40).value(small_chain)
+    rng = np.random.default_rng(6)
+    A = 300
+    recs = [play_attacker(small_spec, small_chain, int(qT.sample(rng)), float(gL.sample(rng)), rng, model=model,
+                          samples=40) for _ in range(A)]
+    ren = np.mean([r.renege for r in recs])
+    pay = np.array([r.attacker_payoff for r in recs])
+    assert 0.05 < pred.renege < 0.6  # a case where reneging matters
+    assert abs(pred.renege - ren) < 3 * np.hypot(pred.renege_se, np.sqrt(ren * (1 - ren) / A))
+    assert abs(pred.payoff - pay.mean()) < 3 * np.hypot(pred.payoff_se, pay.std(ddof=1) / np.sqrt(A))
+    assert pred.payoff_se > 0 and pred.renege_se > 0
+
+
+def test_robust_defender_lowers_the_worst_case(small_spec, small_chain):
+    qT, gL = UniformInt(10, 20), Uniform(0.0, 3.0)
+    objs = model_objectives(small_spec, qT, gL, ["oracle", "mle", "bayes"], attackers=30, seed=7, samples=20)
+    P2 = random_chain(small_spec.adjacency, np.random.default_rng(8))
+    r = robust_defender(small_spec, objs, {"a": small_chain, "b": P2}, max_evals=30, seed=0)
+    assert irreducible(r.P) and np.allclose(r.P.sum(axis=1), 1)
+    assert r.value <= min(r.starts.values()) + 1e-12
+    assert r.value == pytest.approx(worst_case(objs, r.P))
+    assert r.value == pytest.approx(max(v.payoff for v in r.per_model.values()))
+    assert set(r.per_model) == {"oracle", "mle", "bayes"}
