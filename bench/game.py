@@ -104,7 +104,7 @@ ROBUST_RUNS = [  # (label, instance, seed, L, psi, T, thesis numbers v_lim / v_i
 
 
 # budgets (attackers, P_lim/P_inf evaluations, CRN attackers, robust evaluations per warm start)
-ROBUST_BUDGET = {"ch5:1": (300, 600, 60, 80), "ch5:2": (200, 400, 40, 50)}
+ROBUST_BUDGET = {"ch5:1": (400, 2000, 80, 120), "ch5:2": (300, 1500, 50, 80)}
 
 
 def run_robust(quick: bool, out: Path | None, only: list[int] | None = None) -> int:
@@ -147,8 +147,9 @@ def run_robust(quick: bool, out: Path | None, only: list[int] | None = None) -> 
         for s in cross:
             cells = " | ".join(f"{100 * cross[s][m]['renege_fraction']:.0f} %, {cross[s][m]['mean_attacker_payoff']:.2f} "
                                f"± {cross[s][m]['attacker_payoff_se']:.2f}" for m in models)
-            print(f"| {res['label']} | {s} | {cells} | {worst[s]:.2f} | {res['thesis'] if s == 'P_lim' else ''} | "
-                  f"{res['wall_s'] if s == 'P_lim' else ''} |")
+            first = s == "P_lim"
+            print(f"| {res['label']} | {s} | {cells} | {worst[s]:.2f} | {res['thesis'] if first else ''} | "
+                  f"{res['wall_s'] if first else ''} |")
         se = {s: next(cross[s][m]["attacker_payoff_se"] for m in models
                       if cross[s][m]["mean_attacker_payoff"] == worst[s]) for s in cross}
         ok1 = all(worst["P_robust"] <= worst[s] + 2 * np.hypot(se["P_robust"], se[s]) for s in ("P_lim", "P_inf"))

@@ -80,3 +80,68 @@ def test_attacker_decides_and_monitor_reports(ros, psi, L, T, expect_attack):
     # the attack started when the robot left vertex i, after the observation window
     i = inst.idx(res["when"])
     assert any(v == i and a == start for v, a in zip(tr.vertex, tr.arrive)) and start >= T
+
+
+def _two_regions(inst):
+    """A split of the vertices into two regions, each inducing a strongly connected subgraph."""
+    from itertools import combinations
+
+    from persmon_planner.game.defender import irreducible
+
+    A = np.isfinite(inst.length_matrix)
+    np.fill_diagonal(A, False)
+    for k in range(3, inst.n - 2):
+        for a in combinations(range(inst.n), k):
+            b = [v for v in range(inst.n) if v not in a]
+            if all(irreducible(A[np.ix_(r, r)].astype(float)) for r in (list(a), b)):
+                return list(a), b
+    raise AssertionError("no split into two strongly connected regions")
+
+
+def test_attacker_watches_one_robot_of_a_team(ros):
+    """Two robots on disjoint regions; an oracle attacker watching robot 1 plays the game on robot 1's
+    region (from the plan), with that robot's jump chain (stays merged) as the oracle's truth."""
+    from persmon_planner.game.attacker import decide
+    from persmon_planner.game.team import jump_chain, region_counts, region_spec
+
+    inst = chapter5_instance(1, seed=0)
+    ra, rb = _two_regions(inst)
+    pols = []
+    for r in (ra, rb):
+        A = np.isfinite(inst.length_matrix[np.ix_(r, r)]).astype(float)
+        np.fill_diagonal(A, 1.0)  # chapter-4 chains may stay: the attacker must merge the stays
+        pols.append(MarkovPolicy(r, A / A.sum(axis=1, keepdims=True)))
+    plan = markov_to_plan(inst, pols)
+    T, L, psi = 100.0, 8, 0.5
+    robots = [ros.add(RobotNode(context=ros.context, parameter_overrides=[P("robot_id", k), P("seed", 5 + k)]))
+              for k in (0, 1)]
+    monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[P("event_rate", 0.0)]))
+    attacker = ros.add(AttackerNode(context=ros.context, parameter_overrides=[
+        P("robot", 1), P("model", "oracle"), P("T", T), P("Lambda", 0.0), P("L", L), P("psi", psi),
+        P("rho", 5.0), P("seed", 1)]))
+    dets = ros.listen(topics.DETECTIONS)
+    ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
+    ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
+    assert ros.spin_until(lambda: all(r.segments for r in robots) and attacker.plan_chain is not None
+                          and monitor.inst is not None)
+    assert attacker.region == rb
+    ros.run_clock(T + 300.0, dt=5.0, spin_per_step=0.01)
+    ros.spin(0.5)
+    d = attacker.decision
+    assert d is not None and not d.renege and d.vertex_j in rb and d.when_i in rb
+    # offline: the same rule on robot 1's visits as the monitor recorded them, in the region game
+    tr = monitor.tracker
+    mine = [(v, a) for v, a, r in zip(tr.vertex, tr.arrive, tr.robot) if r == 1]
+    assert {v for v, _ in mine} <= set(rb)
+    spec = region_spec(inst, rb, L=L, psi=psi, rho=5.0)
+    counts = region_counts(mine, rb, spec.adjacency, t_start=0.0, t_end=T)
+    assert counts.sum() >= 5 and np.trace(counts) == 0
+    # under load a visit can reach the attacker after its decision: it decided on what it had seen
+    assert (attacker.counts <= counts).all() and attacker.counts.sum() >= 1
+    off = decide(spec, attacker.counts, T, 0.0, model="oracle", P_true=jump_chain(pols[1].matrix))
+    assert (rb[off.vertex_j], rb[off.when_i]) == (d.vertex_j, d.when_i)
+    # the outcome is judged on every robot's visits (here only robot 1 visits its region)
+    res = [Detection.from_json(x).data for x in dets if Detection.from_json(x).kind == "attack"]
+    assert len(res) == 1 and res[0]["vertex"] == inst.ids[d.vertex_j]
+    hits = [a for v, a in zip(tr.vertex, tr.arrive) if v == d.vertex_j and res[0]["start"] < a <= res[0]["start"] + L]
+    assert res[0]["outcome"] == ("captured" if hits else "success")

@@ -79,7 +79,8 @@ def batched_passage_cdf(P: np.ndarray, lengths: np.ndarray, L: int) -> np.ndarra
 def first_passage_cdf(P: np.ndarray, lengths: np.ndarray, L: int, *, batched: bool = True) -> np.ndarray:
     """sum_{t=1..L} F_t(i, j) for a chain (n, n) or a batch (k, n, n); diagonal: return within L.
 
-    A batch goes through :func:`batched_passage_cdf` (``batched=False``: the chapter-4 function, in chunks of B chains placed as diagonal blocks of one chain on B disjoint
+    A batch goes through :func:`batched_passage_cdf` (``batched=False``: the chapter-4 function, in
+    chunks of B chains placed as diagonal blocks of one chain on B disjoint
     copies of the graph (first passages never cross blocks), B limited by a memory budget).
     """
     from ..stochastic.objective import first_passage_pmf
