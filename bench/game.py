@@ -145,8 +145,9 @@ def run_robust(quick: bool, out: Path | None, only: list[int] | None = None) -> 
         cross = res["cross"]
         worst = {s: max(cross[s][m]["mean_attacker_payoff"] for m in models) for s in cross}
         for s in cross:
-            cells = " | ".join(f"{100 * cross[s][m]['renege_fraction']:.0f} %, {cross[s][m]['mean_attacker_payoff']:.2f} "
-                               f"± {cross[s][m]['attacker_payoff_se']:.2f}" for m in models)
+            c = cross[s]
+            cells = " | ".join(f"{100 * c[m]['renege_fraction']:.0f} %, {c[m]['mean_attacker_payoff']:.2f} "
+                               f"± {c[m]['attacker_payoff_se']:.2f}" for m in models)
             first = s == "P_lim"
             print(f"| {res['label']} | {s} | {cells} | {worst[s]:.2f} | {res['thesis'] if first else ''} | "
                   f"{res['wall_s'] if first else ''} |")
