@@ -88,3 +88,29 @@ def test_cli_json_end_to_end_small(tmp_path, capsys):
 
     text = format_text(res)
     assert "mean attacker payoff" in text and "6.67-10.00" in text and "bayes attackers" in text
+
+
+def test_cli_robust_defender_json_small(capsys):
+    """``--defender robust``: P_robust beside P_lim and P_inf, and cross[strategy][model] for each model named."""
+    import json
+
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers(dest="command")
+    add_parser(sub)
+    args = ap.parse_args(["game", "ch5:1", "--L", "8", "--psi", "5", "--rho", "5", "--attackers", "6",
+                          "--max-evals", "15", "--renege-mc", "0", "--seed", "3", "--figure", "none", "--json",
+                          "--defender", "robust", "--models", "oracle,mle", "--robust-attackers", "4",
+                          "--robust-evals", "6", "--samples", "10"])
+    assert args.func(args) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert set(res["P_robust"]) >= set(res["P_lim"]) - {"optimisation"}
+    assert set(res["cross"]) == {"P_lim", "P_inf", "P_robust"}
+    for row in res["cross"].values():
+        assert set(row) == {"oracle", "mle"}
+        for c in row.values():
+            assert 0 <= c["renege_fraction"] <= 1 and c["attacker_payoff_se"] >= 0
+            assert -5 <= c["mean_attacker_payoff"] <= 10
+    assert res["P_robust"]["optimisation"]["value"] <= min(res["P_robust"]["optimisation"]["start_values"].values())
+    bad = ap.parse_args(["game", "ch5:1", "--L", "8", "--psi", "5", "--rho", "5", "--models", "mle,nope"])
+    with pytest.raises(ValueError, match="--models"):
+        bad.func(bad)
