@@ -126,7 +126,8 @@ def test_attacker_watches_one_robot_of_a_team(ros):
     assert ros.spin_until(lambda: all(r.segments for r in robots) and attacker.plan_chain is not None
                           and monitor.inst is not None)
     assert attacker.region == rb
-    ros.run_clock(T + 300.0, dt=5.0, spin_per_step=0.01)
+    ros.run_clock(T + 300.0, dt=5.0,
+                  settle=lambda: all(not r.outbox for r in robots) and len(attacker.seen) == robots[1].sent)
     ros.spin(0.5)
     d = attacker.decision
     assert d is not None and not d.renege and d.vertex_j in rb and d.when_i in rb
@@ -137,8 +138,8 @@ def test_attacker_watches_one_robot_of_a_team(ros):
     spec = region_spec(inst, rb, L=L, psi=psi, rho=5.0)
     counts = region_counts(mine, rb, spec.adjacency, t_start=0.0, t_end=T)
     assert counts.sum() >= 5 and np.trace(counts) == 0
-    # under load a visit can reach the attacker after its decision: it decided on what it had seen
-    assert (attacker.counts <= counts).all() and attacker.counts.sum() >= 1
+    # the clock waits for every visit to arrive, so the attacker decided on what the monitor recorded
+    assert np.array_equal(attacker.counts, counts)
     off = decide(spec, attacker.counts, T, 0.0, model="oracle", P_true=jump_chain(pols[1].matrix))
     assert (rb[off.vertex_j], rb[off.when_i]) == (d.vertex_j, d.when_i)
     # the outcome is judged on every robot's visits (here only robot 1 visits its region)
