@@ -13,9 +13,12 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        # RViz config and Foxglove layout showing /persmon/markers and /robot_<k>/pose
+        ("share/" + package_name + "/config", glob("config/*.rviz") + glob("config/*.json")),
         # `ros2 run` only looks in lib/<pkg>/; pip puts console scripts in bin/, so the
         # executables are also shipped as data files (colcon puts console scripts there too).
-        ("lib/" + package_name, ["scripts/planner", "scripts/monitor", "scripts/clock"]),
+        ("lib/" + package_name, ["scripts/planner", "scripts/monitor", "scripts/clock", "scripts/viz",
+                                   "scripts/recorder"]),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -29,6 +32,8 @@ setup(
             "persmon-planner = persmon_planner.nodes.planner_node:main",
             "persmon-monitor = persmon_planner.nodes.monitor_node:main",
             "persmon-clock = persmon_planner.nodes.clock_node:main",
+            "persmon-viz = persmon_planner.nodes.viz_node:main",
+            "persmon-recorder = persmon_planner.nodes.recorder_node:main",
         ],
     },
 )

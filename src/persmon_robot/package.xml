@@ -10,10 +10,12 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>persmon_msgs_json</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>persmon_planner</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

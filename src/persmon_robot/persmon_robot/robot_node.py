@@ -7,12 +7,14 @@ at the plan's ``start_time``.
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
@@ -23,6 +25,7 @@ from persmon_planner.nodes.common import now_s, spin_node, subscribe_json, use_s
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
+from .pose import interpolate, next_visit, yaw_quaternion
 
 
 class RobotNode(Node):
@@ -32,7 +35,8 @@ class RobotNode(Node):
     ``distributed`` (Markov plans: improve the team's chains by token passing, thesis 4.7) with
     ``objective`` (random|adversarial-time|adversarial-vertex), ``token_timeout``,
     ``switch_delay``, ``chain_search`` (see persmon_robot.token_ring) and ``alive_timeout`` (sim s
-    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout))."""
+    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout));
+    ``pose_period`` (wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -76,6 +80,10 @@ class RobotNode(Node):
         if self.distributed:
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos())
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
+        self.pose_period = float(self.declare_parameter("pose_period", 0.1).value)
+        self.pose_pub = self.create_publisher(PoseStamped, f"/robot_{self.robot_id}/pose", 10)
+        self.last_pose = -float("inf")
+        self.heading = 0.0
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def on_instance(self, msg: InstanceMsg) -> None:
@@ -267,9 +275,28 @@ class RobotNode(Node):
                 self.last_vertex, self.last_depart = int(v), float(d)
         self.t_done = t
         self.flush()
+        self.publish_pose(t)
         # drop segments entirely in the past
         while len(self.segments) > 1 and self.segments[1][0] <= self.t_done:
             self.segments.pop(0)
+
+
+    def publish_pose(self, t: float) -> None:
+        """``/robot_<k>/pose`` at ``t`` from the schedule (persmon_robot.pose), at most every ``pose_period``."""
+        wall = time.monotonic()
+        if self.pose_period <= 0 or self.last_vertex is None or wall - self.last_pose < self.pose_period:
+            return
+        self.last_pose = wall
+        motion = self.motion_at(t)
+        nxt = None if motion is None else next_visit(motion, t, 10 * float(self.inst.distance.max()) + 1.0)
+        x, y, self.heading = interpolate(self.inst.xy, (self.last_vertex, self.last_depart), nxt, t, self.heading)
+        msg = PoseStamped()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = "map"
+        msg.pose.position.x, msg.pose.position.y = x, y
+        q = yaw_quaternion(self.heading)
+        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = q
+        self.pose_pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> int:
