@@ -12,9 +12,9 @@ from collections import deque
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
