@@ -1,7 +1,11 @@
-"""ros2 launch persmon_planner patrol.launch.py robots:=3 speed:=20 — the demo's nodes on a full ROS 2 install.
+"""ros2 launch persmon_planner patrol.launch.py robots:=3 speed:=20 [record:=true] — the demo's nodes on a full ROS 2 install.
 
 The node list comes from ``persmon_planner.scenario.patrol_nodes`` (shared with ``persmon demo``).
+``viz:=true`` (default) starts the markers node; ``record:=true`` also records a rosbag2 bag (MCAP)
+of every persmon topic, /clock, the markers and poses in ``bag`` (default ``persmon_bag_<time>``).
 """
+
+import time
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
@@ -11,14 +15,18 @@ from launch_ros.actions import Node
 from persmon_planner.scenario import patrol_nodes
 
 ARGS = {"robots": "3", "instance": "", "kind": "walks", "algorithm": "", "objective": "random", "seed": "0",
-        "speed": "20.0", "stop_at": "0.0", "output_dir": ""}
+        "speed": "20.0", "stop_at": "0.0", "output_dir": "", "viz": "true", "record": "false", "bag": ""}
 
 
 def _nodes(context, *args, **kwargs):
     a = {k: LaunchConfiguration(k).perform(context) for k in ARGS}
+    record = ""
+    if a["record"].lower() in ("true", "1", "yes"):
+        record = a["bag"] or time.strftime("persmon_bag_%Y%m%d_%H%M%S")
     specs = patrol_nodes(robots=int(a["robots"]), instance=a["instance"], kind=a["kind"], algorithm=a["algorithm"],
                          objective=a["objective"], seed=int(a["seed"]), speed=float(a["speed"]),
-                         stop_at=float(a["stop_at"]), output_dir=a["output_dir"])
+                         stop_at=float(a["stop_at"]), output_dir=a["output_dir"],
+                         viz=a["viz"].lower() in ("true", "1", "yes"), record=record)
     return [Node(package=s.package, executable=s.executable, name=s.name, parameters=[s.parameters], output="screen")
             for s in specs]
 

@@ -48,7 +48,11 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="simulated seconds (default: 3 x the time each vertex's visit pattern takes to repeat, >= 600)")
     p.add_argument("--speed", type=float, default=60.0, help="simulated seconds per wall second")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
-    p.add_argument("--timeout", type=float, default=120.0, help="wall seconds before giving up")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="wall seconds before giving up (default: 1.5 x duration / speed + 60 s for start-up)")
+    p.add_argument("--record", action="store_true",
+                   help="also record every persmon topic, /clock, the markers and poses as a rosbag2 bag "
+                        "(MCAP) in <out>/bag (see persmon evaluate-bag, persmon export)")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
@@ -66,8 +70,8 @@ def _env() -> dict[str, str]:
 
 def wait_ready(out: Path, specs, timeout: float) -> bool:
     """Wait until every robot and the monitor have logged that they hold the first plan."""
-    need = {s.name: ("plan 0 from" if s.executable == "robot" else "monitor: plan 0")
-            for s in specs if s.executable in ("robot", "monitor")}
+    keys = {"robot": "plan 0 from", "monitor": "monitor: plan 0", "recorder": "recording "}
+    need = {s.name: keys[s.executable] for s in specs if s.executable in keys}
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         done = [n for n, key in need.items()
@@ -92,6 +96,11 @@ def launch(specs, out: Path) -> list[tuple[str, subprocess.Popen]]:
 
 
 def stop(procs: list[tuple[str, subprocess.Popen]], grace: float = 10.0) -> None:
+    """SIGINT to every process, SIGKILL after ``grace``; the recorder last, so it hears everything."""
+    last = [(n, p) for n, p in procs if n == "persmon_recorder"]
+    if last and len(last) < len(procs):
+        stop([(n, p) for n, p in procs if n != "persmon_recorder"], grace)
+        procs = last
     for _, p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -122,11 +131,33 @@ def _sim_time(out: Path) -> float:
         return 0.0
 
 
+def default_timeout(duration: float, speed: float) -> float:
+    """Wall seconds a run of ``duration`` sim s at ``speed`` x may take: 1.5 x the nominal time
+    (a loaded machine runs the clock late) plus 60 s for the processes to come up and stop."""
+    return 1.5 * duration / speed + 60.0
+
+
+def prepare_record(args: argparse.Namespace, out: Path) -> str:
+    """The bag directory for ``--record`` (an old one is removed: rosbag2 never overwrites), or ''."""
+    import shutil
+
+    if not getattr(args, "record", False):
+        return ""
+    bag = out.resolve() / "bag"
+    if bag.exists():
+        shutil.rmtree(bag)
+    return str(bag)
+
+
 def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tuple[int, dict | None]:
     """Start the nodes (the clock last, once the others hold the plan), run until the clock's
     ``stop_at``, optionally kill a robot on the way, stop everything.  Returns the exit code and
     the monitor's summary (None, with a message, if it wrote none)."""
     out.mkdir(parents=True, exist_ok=True)
+    stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
+    speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
+    if args.timeout is None:
+        args.timeout = default_timeout(stop_at, speed)
     for f in ("summary.json", "visits.csv"):
         (out / f).unlink(missing_ok=True)
     # every node but the clock first; the clock starts once they all hold the plan, so no robot
@@ -145,7 +176,6 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
             stop(procs)
             return 2, None
         victim = next(p for name, p in procs if name == f"persmon_robot_{args.lose_robot}")
-    stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
     lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
     t0 = time.monotonic()
     code = 0
@@ -155,7 +185,9 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
                 victim.kill()
                 print(f"persmon demo: killed robot {args.lose_robot} at t~{_sim_time(out):g}", flush=True)
             if time.monotonic() - t0 > args.timeout:
-                print("persmon demo: timed out waiting for the simulated clock", file=sys.stderr)
+                print(f"persmon demo: timed out after {args.timeout:g} wall s at simulated t~{_sim_time(out):g} of "
+                      f"{stop_at:g} ({speed:g}x): the run was cut short there and the results below cover only "
+                      f"that part; pass a larger --timeout (or --speed) to finish it", file=sys.stderr)
                 code = 1
                 break
             dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
@@ -167,6 +199,13 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
         time.sleep(1.0)  # let the last visits reach the monitor
     finally:
         stop(procs)
+    rec = next((s for s in specs if s.executable == "recorder"), None)
+    if rec is not None:
+        bag = Path(rec.parameters["output"])
+        ok = (bag / "metadata.yaml").is_file()
+        print(f"persmon demo: recorded {bag}" + (f" (ros2 bag info {bag}; persmon evaluate-bag {bag})" if ok else
+                                                 f": no metadata.yaml, the recorder did not stop cleanly "
+                                                 f"(see {out / 'logs'})"), flush=True)
     summary_path = out / "summary.json"
     if not summary_path.exists():
         print(f"persmon demo: the monitor wrote no summary (see {out / 'logs'})", file=sys.stderr)
@@ -189,7 +228,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          objective=args.objective, speed=args.speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
-                         estimate=args.online,
+                         estimate=args.online, record=prepare_record(args, out),
                          monitor_params={"change_at": float(args.change_at),
                                          "change_psi_factor": float(args.change_psi),
                                          "change_duration_factor": float(args.change_duration)})
@@ -216,9 +255,11 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
               f"converged: {dist['converged']}")
     if det.get("events"):
         lo, hi = det["f_ci95"]
+        f_final, f_avg = team_f(f0["expected_reward"], obj, float(first.start_time), float(s["time"]))
         print(f"events: {det['events']} decided, {det['detected']} detected; observed reward rate / rate = "
-              f"{det['f_estimate']:.4f} (95 % CI {lo:.4f} .. {hi:.4f}); predicted f of the plan in force at "
-              f"the start {det['predicted'].get('f', float('nan')):.4f}")
+              f"{det['f_estimate']:.4f} (95 % CI {lo:.4f} .. {hi:.4f}); predicted f of the team's final agreed "
+              f"chains {f_final:.4f}" + (f", averaged over the run as the chains changed {f_avg:.4f} (the one "
+                                         f"to compare), at the start {f0['expected_reward']:.4f}" if obj else ""))
     if args.online:
         from .plotting import save_online_figure
 
@@ -231,6 +272,17 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                                                               for r, vs in team.items()})
     print(f"wrote {png}, {summary_path}")
     return code
+
+
+def team_f(f_start: float, adopted: list[dict], start: float, end: float) -> tuple[float, float]:
+    """The predicted f of the team's last agreed chains, and its time average over ``[start, end]``
+    (f of the chains in force, piecewise constant between adopted moves): what the observed reward
+    rate of a run whose chains changed should be compared with."""
+    times = [start] + [max(start, float(r["time"])) for r in adopted] + [end]
+    fs = [f_start] + [float(r["f"]) for r in adopted]
+    span = end - start
+    avg = sum(f * max(0.0, b - a) for f, a, b in zip(fs, times[:-1], times[1:])) / span if span > 0 else fs[-1]
+    return fs[-1], avg
 
 
 def online_changes(inst, params: dict) -> str:
@@ -277,7 +329,8 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
-                         report_period=duration / (100 if args.lose_robot is not None else 20))
+                         report_period=duration / (100 if args.lose_robot is not None else 20),
+                         record=prepare_record(args, out))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed:g}x; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)

@@ -54,12 +54,22 @@ def patrol_nodes(
     event_rate: float = 1.0,
     estimate: bool = False,
     monitor_params: dict[str, Any] | None = None,
+    viz: bool = True,
+    record: str = "",
 ) -> list[NodeSpec]:
-    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters."""
+    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters;
+    with ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder."""
+    extra = []
+    if viz:
+        extra.append(NodeSpec("persmon_planner", "viz", "persmon-viz", "persmon_viz", {"rate": 5.0}))
+    if record:
+        extra.append(NodeSpec("persmon_planner", "recorder", "persmon-recorder", "persmon_recorder",
+                              {"output": record, "robots": int(robots)}))
     nodes = [
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
-                  "wait_for": robots + 2}),  # planner, monitor and every robot listen to /clock
+                  # planner, monitor, every robot, viz and recorder listen to /clock
+                  "wait_for": robots + 2 + len(extra)}),
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed)}),
@@ -72,4 +82,4 @@ def patrol_nodes(
                                   "chain_search": bool(chain_search), "objective": objective}
         params.update((robot_params or {}).get(k, {}))
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params))
-    return nodes
+    return nodes + extra

@@ -25,6 +25,11 @@ from .common import spin_node
 
 DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/pose)$"
 LATCHED = {topics.INSTANCE, topics.PLAN}
+STRING = "std_msgs/msg/String"
+#: topics subscribed at start (so the first messages are not lost to discovery), with their types
+KNOWN = {**{t: STRING for t in (topics.INSTANCE, topics.PLAN, topics.VISITS, topics.LATENCY, topics.DETECTIONS,
+                                topics.STATUS, topics.TOKEN)},
+         topics.CLOCK: "rosgraph_msgs/msg/Clock", "/persmon/markers": "visualization_msgs/msg/MarkerArray"}
 KEEP_ALL = {topics.VISITS, topics.STATUS, topics.TOKEN}
 
 
@@ -61,7 +66,8 @@ def message_class(msgtype: str):
 
 
 class RecorderNode(Node):
-    """Parameters: ``output`` (the bag directory to create; required), ``topics`` (regex)."""
+    """Parameters: ``output`` (the bag directory to create; required), ``topics`` (regex),
+    ``robots`` (subscribe to ``/robot_<k>/pose`` for k < robots from the start)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_recorder"), **kwargs)
@@ -70,15 +76,22 @@ class RecorderNode(Node):
 
         self.output = str(self.declare_parameter("output", "").value)
         self.pattern = re.compile(str(self.declare_parameter("topics", DEFAULT_TOPICS).value))
+        robots = int(self.declare_parameter("robots", 0).value)
         if not self.output:
             raise ValueError("output: the bag directory to write is required")
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self.writer = Writer(self.output, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
+        # rosbag2 reads custom_data as a map: never leave it empty (rosbags would write null)
+        self.writer.set_custom_data("persmon.recorder", "persmon_planner recorder node")
         self.conns: dict[str, Any] = {}
         self.subs: list[Any] = []
         self.count = 0
         self.wall = Clock(clock_type=ClockType.SYSTEM_TIME)
+        known = {**KNOWN, **{f"/robot_{k}/pose": "geometry_msgs/msg/PoseStamped" for k in range(robots)}}
+        for name, msgtype in known.items():
+            if self.pattern.match(name):
+                self.subscribe(name, msgtype)
         self.discover()
         self.timer = self.create_timer(0.5, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {self.pattern.pattern} to {self.output}")
@@ -88,19 +101,22 @@ class RecorderNode(Node):
         for name, types in self.get_topic_names_and_types():
             if name in self.conns or not self.pattern.match(name) or not types:
                 continue
-            msgtype = types[0]
-            if msgtype not in self.typestore.types:
-                self.get_logger().warning(f"not recording {name}: unknown type {msgtype}",
-                                          throttle_duration_sec=60.0)
-                continue
-            sub_qos, offered = bag_qos(name)
-            self.conns[name] = self.writer.add_connection(name, msgtype, typestore=self.typestore,
-                                                          offered_qos_profiles=[offered])
-            self.subs.append(self.create_subscription(message_class(msgtype), name,
-                                                      lambda data, n=name: self.on_message(n, data), sub_qos,
-                                                      raw=True))
+            self.subscribe(name, types[0])
+
+    def subscribe(self, name: str, msgtype: str) -> None:
+        """Add ``name`` to the bag and subscribe to it (serialized messages)."""
+        if msgtype not in self.typestore.types:
+            self.get_logger().warning(f"not recording {name}: unknown type {msgtype}", throttle_duration_sec=60.0)
+            return
+        sub_qos, offered = bag_qos(name)
+        self.conns[name] = self.writer.add_connection(name, msgtype, typestore=self.typestore,
+                                                      offered_qos_profiles=[offered])
+        self.subs.append(self.create_subscription(message_class(msgtype), name,
+                                                  lambda data, n=name: self.on_message(n, data), sub_qos, raw=True))
 
     def on_message(self, topic: str, data: bytes) -> None:
+        if self.writer is None:
+            return
         self.writer.write(self.conns[topic], self.wall.now().nanoseconds, data)
         self.count += 1
 
