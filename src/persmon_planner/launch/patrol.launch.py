@@ -1,4 +1,6 @@
-"""ros2 launch persmon_planner patrol.launch.py robots:=3 speed:=20 [record:=true] — the demo's nodes on a full ROS 2 install.
+"""ros2 launch persmon_planner patrol.launch.py robots:=3 speed:=20 [record:=true] — the demo's nodes.
+
+On a full ROS 2 install.
 
 The node list comes from ``persmon_planner.scenario.patrol_nodes`` (shared with ``persmon demo``).
 ``viz:=true`` (default) starts the markers node; ``record:=true`` also records a rosbag2 bag (MCAP)

@@ -154,8 +154,8 @@ def evaluate_run(inst: Instance, run: Run, warmup: float = 0.0) -> dict[str, Any
     st = tr.stats(now, since=warmup)
     ids = [str(v) for v in inst.ids]
     mx, cur = st["max"], st["current"]
-    viol = [inst.ids[k] for k in range(inst.n)
-            if (not np.isnan(mx[k]) and mx[k] > inst.r[k] + 1e-9) or (not np.isnan(cur[k]) and cur[k] > inst.r[k] + 1e-9)]
+    over = lambda x, k: not np.isnan(x) and x > inst.r[k] + 1e-9  # noqa: E731
+    viol = [inst.ids[k] for k in range(inst.n) if over(mx[k], k) or over(cur[k], k)]
     finite = mx[~np.isnan(mx)]
     out: dict[str, Any] = {
         "source": run.source, "instance": inst.name, "time": now, "visits": len(tr),
