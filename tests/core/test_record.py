@@ -1,0 +1,143 @@
+"""persmon demo --record: a rosbag2 MCAP bag read back with independent readers, evaluate-bag
+against the live monitor, and the patrolling_sim export against that project's layout."""
+
+from __future__ import annotations
+
+import csv
+import json
+import struct
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from persmon_planner.instance import load_instance
+from persmon_planner.scenario import default_instance_path
+
+EXE = Path(sys.executable).parent / "persmon"
+QOS_FIELDS = {"history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
+              "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec") / "demo"
+    p = subprocess.run([str(EXE), "demo", "--record", "--speed", "100", "--duration", "600", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "recorded" in p.stdout and "ros2 bag info" in p.stdout, p.stdout
+    return out
+
+
+def cdr_string(raw: bytes) -> str:
+    """std_msgs/String in CDR, decoded by hand: 4-byte encapsulation header, uint32 length, bytes + NUL."""
+    assert raw[:2] in (b"\x00\x01", b"\x00\x00")  # CDR little / big endian
+    fmt = "<I" if raw[1] == 1 else ">I"
+    (n,) = struct.unpack(fmt, raw[4:8])
+    return raw[8:8 + n - 1].decode()
+
+
+def test_metadata_is_rosbag2_v9(run):
+    meta = yaml.safe_load((run / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] == 9 and meta["storage_identifier"] == "mcap"
+    assert meta["relative_file_paths"] and all((run / "bag" / f).is_file() for f in meta["relative_file_paths"])
+    assert isinstance(meta["custom_data"], dict)  # rosbag2 decodes it as a map
+    assert isinstance(meta["ros_distro"], str) and meta["compression_mode"] == "" == meta["compression_format"]
+    assert meta["duration"]["nanoseconds"] > 0 and meta["starting_time"]["nanoseconds_since_epoch"] > 0
+    assert sum(f["message_count"] for f in meta["files"]) == meta["message_count"]
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    assert {"/persmon/instance", "/persmon/plan", "/persmon/visits", "/persmon/latency", "/persmon/status",
+            "/clock", "/persmon/markers", "/robot_0/pose", "/robot_1/pose"} <= set(topics)
+    for t in topics.values():
+        tm = t["topic_metadata"]
+        assert tm["serialization_format"] == "cdr" and tm["type_description_hash"].startswith("RIHS01_")
+        assert isinstance(tm["offered_qos_profiles"], list)  # v9: a list of QoS maps, not a string
+        assert all(set(q) == QOS_FIELDS for q in tm["offered_qos_profiles"])
+    assert topics["/persmon/plan"]["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
+    assert topics["/persmon/markers"]["topic_metadata"]["type"] == "visualization_msgs/msg/MarkerArray"
+    assert topics["/robot_0/pose"]["topic_metadata"]["type"] == "geometry_msgs/msg/PoseStamped"
+    assert sum(t["message_count"] for t in topics.values()) == meta["message_count"]
+
+
+def test_mcap_file_read_raw(run):
+    """The mcap package (not rosbags) reads the file: channels, schemas, counts, and the visits."""
+    from mcap.reader import make_reader
+
+    meta = yaml.safe_load((run / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    with open(run / "bag" / meta["relative_file_paths"][0], "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count == meta["message_count"]
+        chans = {c.topic: c for c in summary.channels.values()}
+        assert all(c.message_encoding == "cdr" for c in chans.values())
+        assert {s.encoding for s in summary.schemas.values()} <= {"ros2msg", "ros2idl"}
+        assert summary.schemas[chans["/persmon/markers"].schema_id].name == "visualization_msgs/msg/MarkerArray"
+        seen: Counter[str] = Counter()
+        visits = []
+        for _, channel, message in reader.iter_messages():
+            seen[channel.topic] += 1
+            if channel.topic == "/persmon/visits":
+                visits.append(json.loads(cdr_string(message.data)))
+    assert dict(seen) == {k: v for k, v in counts.items() if v}
+    rows = list(csv.DictReader(open(run / "visits.csv")))
+    key = lambda d: (float(d["arrive"]), int(d["robot"]), str(d["vertex"]))  # noqa: E731
+    assert sorted(map(key, visits)) == sorted(map(key, rows))
+
+
+def test_evaluate_bag_equals_the_live_monitor(run):
+    p = subprocess.run([str(EXE), "evaluate-bag", str(run / "bag")], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    summary = json.loads((run / "summary.json").read_text())
+    live = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
+    assert got["latency"] == live and set(live) == {str(v) for v in load_instance(default_instance_path()).ids}
+    assert got["visits"] == summary["visits"]
+    assert got["violations"] == summary["latency"]["violations"]
+    assert got["max_latency"] == summary["latency"]["max_latency"]
+
+
+def test_export_patrolling_sim_layout(run, tmp_path):
+    out = tmp_path / "ps"
+    p = subprocess.run([str(EXE), "export", str(run), "--format", "patrolling_sim", "-o", str(out), "--name", "exp1"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    inst = load_instance(default_instance_path())
+    # experiments.txt lists the experiment prefix; patrolling_sim's scripts append _idleness.csv to it
+    exp = (out / "experiments.txt").read_text().splitlines()[-1]
+    idl_lines = Path(exp + "_idleness.csv").read_text().splitlines()
+    tr_lines = Path(exp + "_timeresults.csv").read_text().splitlines()
+    assert idl_lines[0] == "Time;Robot;Node;Idleness;Interferences"
+    assert tr_lines[0] == "Time;Idleness min;Idleness avg;Idleness stddev;Idleness max;Interferences"
+    # idleness: one row per visit, arrival to arrival at the node (first visit: since t = 0), %.1f
+    visits = sorted(csv.DictReader(open(run / "visits.csv")), key=lambda d: float(d["arrive"]))
+    assert len(idl_lines) - 1 == len(visits)
+    last: dict[int, float] = {}
+    want_rows, vals = [], []
+    for v in visits:  # recomputed here from the monitor's visits.csv
+        k = inst.ids.index(type(inst.ids[0])(v["vertex"]))
+        a = float(v["arrive"])
+        want_rows.append(f"{a:.1f};{v['robot']};{k};{a - last.get(k, 0.0):.1f};0")
+        vals.append(a - last.get(k, 0.0))
+        last[k] = a
+    assert Counter(idl_lines[1:]) == Counter(want_rows)
+    assert all(0 <= int(line.split(";")[2]) < inst.n for line in idl_lines[1:])
+    # timeresults: every 180 s, running stats over the idleness values so far
+    arr = np.array([float(v["arrive"]) for v in visits])
+    assert len(tr_lines) - 1 == int(600 // 180)
+    for line in tr_lines[1:]:
+        t, mn, avg, sd, mx, intf = line.split(";")
+        so_far = np.array(vals)[arr <= float(t)]
+        assert float(mx) == pytest.approx(so_far.max(), abs=0.05)
+        assert float(avg) == pytest.approx(so_far.mean(), abs=0.05)
+        assert float(sd) == pytest.approx(so_far.std(), abs=0.05)
+        want_min = 0.0  # monitor.cpp: if (idl < min_idleness || min_idleness < 0.1) min_idleness = idl
+        for x in so_far:
+            if x < want_min or want_min < 0.1:
+                want_min = x
+        assert float(mn) == pytest.approx(want_min, abs=0.05)
+        assert intf == "0" and float(t) % 180 == 0
