@@ -11,9 +11,10 @@ from pathlib import Path
 
 import pytest
 
-PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock"],
+PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder"],
             "persmon_robot": ["robot", "attacker"]}
-CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock"]
+CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock", "persmon-viz",
+           "persmon-recorder"]
 
 
 def _check_prefix(prefix: Path) -> None:
@@ -31,6 +32,8 @@ def test_venv_install_layout():
     for c in CONSOLE:
         assert (prefix / "bin" / c).is_file(), c
     assert (prefix / "share/persmon_planner/launch/patrol.launch.py").is_file()
+    assert (prefix / "share/persmon_planner/config/persmon.rviz").is_file()
+    assert (prefix / "share/persmon_planner/config/persmon.foxglove.json").is_file()
 
 
 def test_ament_index_resolves_like_ros2_run():
