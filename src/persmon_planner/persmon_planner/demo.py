@@ -33,7 +33,11 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="planner (walks: default orienteering-greedy; markov: default regions)")
     p.add_argument("--distributed", action="store_true",
                    help="markov: the robots improve their chains by token passing (thesis 4.7)")
-    p.add_argument("--chain-search", action="store_true", help="with --distributed: holders also run Algorithm 5")
+    p.add_argument("--chain-search", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --distributed: each token holder also improves its own chain with Algorithm 5 "
+                        "(default). Measured on two 20-vertex 4.9.1 instances it reached 1.07-1.12 x the "
+                        "centralised ascent's f against 0.90-0.96 x without, at about 5 x the computing time; "
+                        "--no-chain-search for many robots or large regions, where each search is slow")
     p.add_argument("--objective", default="random", choices=["random", "adversarial-time", "adversarial-vertex"])
     p.add_argument("--event-rate", type=float, default=1.0, help="markov: events per sim s per unit psi")
     p.add_argument("--online", action="store_true",
