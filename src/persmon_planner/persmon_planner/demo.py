@@ -54,6 +54,9 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=None,
                    help="wall seconds before giving up (default: 1.5 x duration / speed + 60 s for start-up)")
+    p.add_argument("--viz", action=argparse.BooleanOptionalAction, default=None,
+                   help="start the viz node (/persmon/markers for RViz or Foxglove; default: with --record only, "
+                        "as it is one more process on the machine)")
     p.add_argument("--record", action="store_true",
                    help="also record every persmon topic, /clock, the markers and poses as a rosbag2 bag "
                         "(MCAP) in <out>/bag (see persmon evaluate-bag, persmon export)")
@@ -139,6 +142,12 @@ def default_timeout(duration: float, speed: float) -> float:
     """Wall seconds a run of ``duration`` sim s at ``speed`` x may take: 1.5 x the nominal time
     (a loaded machine runs the clock late) plus 60 s for the processes to come up and stop."""
     return 1.5 * duration / speed + 60.0
+
+
+def want_viz(args: argparse.Namespace) -> bool:
+    """``--viz``, by default on exactly when recording (the bag then holds the markers)."""
+    v = getattr(args, "viz", None)
+    return bool(getattr(args, "record", False)) if v is None else bool(v)
 
 
 def prepare_record(args: argparse.Namespace, out: Path) -> str:
@@ -232,7 +241,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          objective=args.objective, speed=args.speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
-                         estimate=args.online, record=prepare_record(args, out),
+                         estimate=args.online, record=prepare_record(args, out), viz=want_viz(args),
                          monitor_params={"change_at": float(args.change_at),
                                          "change_psi_factor": float(args.change_psi),
                                          "change_duration_factor": float(args.change_duration)})
@@ -274,8 +283,31 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     team = obj[-1]["partition"] if obj else {str(r.robot): r.vertices for r in first.robots}
     png = save_partition_figure(out / "partition.png", inst, {int(r): [inst.idx(v) for v in vs]
                                                               for r, vs in team.items()})
-    print(f"wrote {png}, {summary_path}")
+    maps = save_markov_run_maps(out, inst, first, f0, det, float(s["time"]), moved=bool(obj))
+    print(f"wrote {png}, {maps}, {summary_path}")
     return code
+
+
+def save_markov_run_maps(out: Path, inst, plan: Plan, ev: dict, det: dict, t_end: float, moved: bool) -> Path:
+    """``markov_maps.png``: observed visit frequency and detection rate per vertex beside the
+    predicted ones (of the plan at the start: with adopted local moves the chains changed later)."""
+    from .plans import plan_to_chains
+    from .plotting import predicted_visit_rates, save_markov_maps
+
+    v, a, _ = read_visits(out / "visits.csv", inst)
+    start = float(plan.start_time)
+    span = max(t_end - start, 1e-9)
+    obs_visits = np.bincount(v[a >= start], minlength=inst.n) / span
+    per = det.get("per_vertex") or {}
+    obs_det = np.array([per[str(vid)]["detected"] / per[str(vid)]["events"]
+                        if str(vid) in per and per[str(vid)]["events"] else np.nan for vid in inst.ids])
+    pred_det = np.asarray(ev.get("detection", np.full(inst.n, np.nan)), dtype=float)
+    path = save_markov_maps(out / "markov_maps.png", inst, obs_visits,
+                            predicted_visit_rates(inst, list(plan_to_chains(inst, plan).values())), obs_det, pred_det)
+    if moved:
+        print("persmon demo: markov_maps.png predicts from the plan at the start; the adopted local moves "
+              "changed the chains after it", flush=True)
+    return path
 
 
 def team_f(f_start: float, adopted: list[dict], start: float, end: float) -> tuple[float, float]:
@@ -334,7 +366,7 @@ def run_demo(args: argparse.Namespace) -> int:
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
                          report_period=duration / (100 if args.lose_robot is not None else 20),
-                         record=prepare_record(args, out))
+                         record=prepare_record(args, out), viz=want_viz(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed:g}x; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)

@@ -33,20 +33,60 @@ def _graph(ax, inst: Instance) -> None:
     ax.set_aspect("equal")
 
 
-def plot_walks(ax, inst: Instance, walks: list[TimedWalk]) -> None:
-    """Each robot's expanded walk (shortest paths included) in its own colour."""
+def plot_walks(ax, inst: Instance, walks: list[TimedWalk], arrows: bool = True) -> None:
+    """Each robot's expanded walk (shortest paths included) in its own colour, with an arrow on
+    every edge in the direction of travel."""
     import matplotlib.pyplot as plt
 
     _graph(ax, inst)
     cmap = plt.get_cmap("tab10")
     xy = inst.xy
+    span = float(np.ptp(xy, axis=0).max()) if len(xy) > 1 else 1.0
     for r, w in enumerate(walks):
         seq = list(expand(inst, w).vertex) + [expand(inst, w).vertex[0]]
-        off = (r - (len(walks) - 1) / 2) * 0.4
-        ax.plot(xy[seq, 0] + off, xy[seq, 1] + off, color=cmap(r % 10), lw=2, alpha=0.8, zorder=2,
-                label=f"robot {r}")
+        off = (r - (len(walks) - 1) / 2) * 0.006 * span
+        col = cmap(r % 10)
+        ax.plot(xy[seq, 0] + off, xy[seq, 1] + off, color=col, lw=2, alpha=0.8, zorder=2, label=f"robot {r}")
+        if arrows:
+            for a, b in zip(seq[:-1], seq[1:]):
+                if a == b:
+                    continue
+                p, q = xy[a] + off, xy[b] + off
+                m = p + 0.55 * (q - p)
+                ax.annotate("", xy=m, xytext=p + 0.45 * (q - p), zorder=5,
+                            arrowprops={"arrowstyle": "-|>", "color": col, "lw": 1.5, "mutation_scale": 14})
     ax.legend(fontsize=7, loc="best")
-    ax.set_title("walks")
+    ax.set_title("walks (arrows: direction of travel)")
+
+
+def plot_latency_heatmap(ax, inst: Instance, vertex: np.ndarray, arrive: np.ndarray, depart: np.ndarray,
+                         t_end: float, bins: int = 600):
+    """latency / r(v) per vertex (rows) over time (columns), green 0 to red 1; unconstrained vertices
+    grey; black marks where a vertex's latency exceeded r(v) (a violation).  Before its first visit a
+    vertex's latency is the time since the start (as the viz node shows it).  Returns the image."""
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0, t_end, bins)
+    S = latency_series(inst.n, vertex, arrive, depart, t)
+    S = np.where(np.isnan(S), t[None, :], S)  # before its first visit a vertex is as stale as the run is old
+    r = inst.r[:, None]
+    F = np.where(np.isfinite(r), S / np.where(np.isfinite(r) & (r > 0), r, 1.0), np.nan)
+    cmap = plt.get_cmap("RdYlGn_r").with_extremes(bad="0.8")
+    im = ax.imshow(np.ma.masked_invalid(np.minimum(F, 1.0)), aspect="auto", cmap=cmap, vmin=0, vmax=1,
+                   interpolation="nearest", extent=(0, t_end, inst.n - 0.5, -0.5))
+    vi, ti = np.nonzero(F > 1 + 1e-9)
+    if len(vi):
+        ax.scatter(t[ti], vi, marker="|", color="black", s=30, lw=1, label="latency > r(v)")
+        ax.legend(fontsize=7, loc="upper right")
+    ax.set_yticks(range(inst.n))
+    ax.set_yticklabels([str(v) for v in inst.ids], fontsize=7)
+    ax.set_xlabel("simulated time")
+    ax.set_ylabel("vertex")
+    n_viol = len(set(vi.tolist()))
+    ax.set_title("latency / r(v) (grey: unconstrained)" + (f"; {n_viol} vertices violated" if n_viol else
+                                                            "; no violation"))
+    plt.colorbar(im, ax=ax, fraction=0.04, pad=0.02)
+    return im
 
 
 def latency_series(n: int, vertex: np.ndarray, arrive: np.ndarray, depart: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -96,13 +136,64 @@ def save_patrol_figure(path: str | Path, inst: Instance, walks: list[TimedWalk] 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5.5))
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5.8), gridspec_kw={"width_ratios": [1, 1.3]})
     if walks:
         plot_walks(axes[0], inst, walks)
     else:
         _graph(axes[0], inst)
-    plot_latency(axes[1], inst, vertex, arrive, depart, t_end)
+    plot_latency_heatmap(axes[1], inst, vertex, arrive, depart, t_end)
     return save_figure(fig, path)
+
+
+def _value_map(ax, inst: Instance, values: np.ndarray, title: str, vmax: float | None = None,
+               cmap: str = "viridis") -> None:
+    """The graph with every vertex coloured by ``values`` (nan: grey) and a colour bar."""
+    import matplotlib.pyplot as plt
+
+    _graph(ax, inst)
+    vals = np.asarray(values, dtype=float)
+    top = vmax if vmax is not None else (float(np.nanmax(vals)) if np.isfinite(vals).any() else 1.0)
+    sc = ax.scatter(inst.xy[:, 0], inst.xy[:, 1], c=np.where(np.isfinite(vals), vals, np.nan), s=180,
+                    cmap=plt.get_cmap(cmap).with_extremes(bad="0.8"), vmin=0, vmax=top or 1.0, edgecolor="0.3",
+                    zorder=3, plotnonfinite=True)
+    for k, vid in enumerate(inst.ids):
+        ax.annotate(str(vid), inst.xy[k], fontsize=6, ha="center", va="center", zorder=4, color="white")
+    ax.set_title(title, fontsize=9)
+    plt.colorbar(sc, ax=ax, fraction=0.04, pad=0.02)
+
+
+def save_markov_maps(path: str | Path, inst: Instance, observed_visits: np.ndarray, predicted_visits: np.ndarray,
+                     observed_detection: np.ndarray, predicted_detection: np.ndarray) -> Path:
+    """A Markov run: observed visit frequency (visits per sim s) beside the chains' predicted one,
+    and the observed detection rate (detected / events per vertex) beside the predicted one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 9.5))
+    vmax = float(np.nanmax(np.r_[observed_visits, predicted_visits])) if len(observed_visits) else 1.0
+    _value_map(axes[0, 0], inst, observed_visits, "observed visit frequency (visits / sim s)", vmax)
+    _value_map(axes[0, 1], inst, predicted_visits, "predicted visit frequency (stationary chains)", vmax)
+    _value_map(axes[1, 0], inst, observed_detection, "observed detection rate (detected / events)", 1.0, "RdYlGn")
+    _value_map(axes[1, 1], inst, predicted_detection, "predicted detection probability", 1.0, "RdYlGn")
+    return save_figure(fig, path)
+
+
+def predicted_visit_rates(inst: Instance, chains: list[tuple[list[int], np.ndarray]]) -> np.ndarray:
+    """Long-run visits per unit time at each vertex: for a chain with stationary distribution pi and
+    step times l_ij (1 for a stay), pi_j / sum_i pi_i sum_j P_ij l_ij (renewal-reward), summed over robots."""
+    out = np.zeros(inst.n)
+    L = inst.length_matrix
+    for vs, P in chains:
+        P = np.asarray(P, dtype=float)
+        w, V = np.linalg.eig(P.T)
+        pi = np.real(V[:, np.argmin(np.abs(w - 1))])
+        pi = pi / pi.sum()
+        Ls = np.where(np.eye(len(vs), dtype=bool), 1.0, L[np.ix_(vs, vs)])
+        step = float(pi @ np.sum(P * np.where(P > 0, Ls, 0.0), axis=1))
+        out[vs] += pi / step
+    return out
 
 
 def save_partition_figure(path: str | Path, inst: Instance, partition: dict[int, list[int]]) -> Path:

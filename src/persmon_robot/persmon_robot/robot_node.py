@@ -80,7 +80,7 @@ class RobotNode(Node):
         if self.distributed:
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos())
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
-        self.pose_period = float(self.declare_parameter("pose_period", 0.1).value)
+        self.pose_period = float(self.declare_parameter("pose_period", 0.2).value)
         self.pose_pub = self.create_publisher(PoseStamped, f"/robot_{self.robot_id}/pose", 10)
         self.last_pose = -float("inf")
         self.heading = 0.0
