@@ -41,7 +41,12 @@ def test_markers_and_poses_follow_the_patrol(ros):
     ros.run_clock(300.0, dt=3.0, spin_per_step=0.05,
                   settle=lambda: all(not r.outbox for r in robots) and len(visits) == sent() == len(viz.vertex))
     t_end = ros.t
-    ros.spin(1.0)  # the clock stands still: viz ticks at t_end with every visit in hand
+    # the clock stands still: viz ticks at t_end with every visit in hand
+    stamped = lambda: any(m.ns == "vertices" and m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
+                          >= t_end - 1e-6 for a in arrays for m in a.markers)
+    n_before = len(arrays)
+    ros.spin_until(lambda: stamped() or len(arrays) > n_before + 3, timeout=20)
+    ros.spin(0.5)
     assert arrays and poses
 
     # one sphere per vertex: the latest marker of each (ns, id) as a viewer keeps it

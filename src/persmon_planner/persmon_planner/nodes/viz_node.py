@@ -149,9 +149,12 @@ class VizNode(Node):
         self.subscribers = subs
         specs = mk.vertex_markers(self.inst.xy, self.current(now), self.inst.r)
         cols = [s.colour for s in specs]
-        send = range(len(specs)) if static else mk.changed(self.colours, cols)
+        send = list(range(len(specs))) if static else mk.changed(self.colours, cols)
         out = [specs[k] for k in send]
-        self.colours = cols
+        if self.colours is None or static:
+            self.colours = list(cols)
+        for k in send:  # compared with what was last *sent*, so a slow drift is sent once it adds up
+            self.colours[k] = cols[k]
         if static:
             edges = sorted({(min(i, j), max(i, j)) for e in self.inst.edges
                             for i, j in [(self.inst.idx(e.source), self.inst.idx(e.target))] if i != j})
