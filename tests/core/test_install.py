@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder"],
-            "persmon_robot": ["robot", "attacker"]}
+            "persmon_robot": ["robot", "attacker", "base_sim"]}
 CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock", "persmon-viz",
-           "persmon-recorder"]
+           "persmon-recorder", "persmon-base-sim"]
 
 
 def _check_prefix(prefix: Path) -> None:

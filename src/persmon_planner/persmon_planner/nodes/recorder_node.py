@@ -23,7 +23,7 @@ from persmon_msgs_json import topics
 
 from .common import spin_node
 
-DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/pose)$"
+DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/(pose|odom))$"
 LATCHED = {topics.INSTANCE, topics.PLAN}
 STRING = "std_msgs/msg/String"
 #: topics subscribed at start (so the first messages are not lost to discovery), with their types
