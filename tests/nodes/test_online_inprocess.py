@@ -46,7 +46,7 @@ def test_policies_follow_a_change_of_arrival_rates(ros):
     # psi only: at rarely visited vertices only psi E[L] is identified (GapEstimator's docstring)
     inst, robots, monitor, status, drained = start_team(ros, P("estimate_threshold", 0.5),
                                                          P("estimate_durations", False))
-    ros.run_clock(1500.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(1500.0, dt=10.0, settle=drained)
     assert all(r.agent.converged for r in robots), [r.agent.stats for r in robots]
     before = [robots[k].agent.policy for k in range(2)]
     # the three least covered vertices become thirty times as eventful
@@ -58,7 +58,7 @@ def test_policies_follow_a_change_of_arrival_rates(ros):
     # with the rates unchanged, 1500 s of switching chains raised no alarm (visit-based exposure)
     assert not [s for s in status[:n_status] if json.loads(s)["event"] == "params"]
     monitor.set_true_arrivals(psi.tolist())
-    ros.run_clock(5000.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(5000.0, dt=10.0, settle=drained)
     params = [json.loads(s) for s in status[n_status:] if json.loads(s)["event"] == "params"]
     assert params, "no new parameters published after the change"
     est = np.array([params[-1]["data"]["psi"][str(inst.ids[j])] for j in range(inst.n)])
@@ -85,7 +85,7 @@ def test_duration_scale_is_learnt_and_reaches_the_robots(ros):
     from persmon_planner.online import with_duration_scales
 
     inst, robots, monitor, status, drained = start_team(ros)
-    ros.run_clock(1000.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(1000.0, dt=10.0, settle=drained)
     n_status = len(status)
     assert not [s for s in status[:n_status] if json.loads(s)["event"] == "params"]  # nothing changed yet
     visits = np.bincount(np.asarray(monitor.tracker.vertex, dtype=int), minlength=inst.n)
@@ -93,7 +93,7 @@ def test_duration_scale_is_learnt_and_reaches_the_robots(ros):
     scale = np.ones(inst.n)
     scale[hot] = 2.5
     monitor.set_true_durations(scale.tolist())
-    ros.run_clock(9000.0, dt=10.0, spin_per_step=0.02, settle=drained)
+    ros.run_clock(9000.0, dt=10.0, settle=drained)
     params = [json.loads(s) for s in status[n_status:] if json.loads(s)["event"] == "params"]
     assert params, "no new parameters published after the change"
     got = np.array([params[-1]["data"]["duration_scale"][str(inst.ids[j])] for j in range(inst.n)])
@@ -115,9 +115,9 @@ def test_scheduled_change_of_the_truth(ros):
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
     ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
     assert ros.spin_until(lambda: monitor.events is not None)
-    ros.run_clock(150.0, dt=10.0, spin_per_step=0.01)
+    ros.run_clock(150.0, dt=10.0)
     assert np.allclose(monitor.events.model.psi, inst.psi)
-    ros.run_clock(300.0, dt=10.0, spin_per_step=0.01)
+    ros.run_clock(300.0, dt=10.0)
     assert np.allclose(monitor.events.model.psi, 3.0 * inst.psi)
     assert [d.support_max for d in monitor.events.model.durations] == pytest.approx(
         [2.0 * d.support_max for d in inst.durations])
@@ -128,3 +128,27 @@ def test_bad_change_factor_is_refused_at_start(ros):
     monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
         P("change_at", 200.0), P("change_duration_factor", -1.0)]))
     assert monitor.change_at == 0.0  # logged and disabled, the node keeps running
+
+
+def test_true_psi_and_durations_through_the_parameter_service(ros):
+    """What ``ros2 param set /persmon_monitor true_psi "[...]"`` does: the parameter callback changes the
+    events' true rates (and ``true_duration_scale`` their durations); bad values are refused with the
+    reason and change nothing."""
+    inst = random_stochastic_instance(6, seed=4, size=60)
+    monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
+        P("report_period", 50.0), P("loss_timeout", 1e9)]))
+    early = monitor.set_parameters([P("true_psi", [1.0] * inst.n)])[0]
+    assert not early.successful and "no Markov plan" in early.reason
+    ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
+    ros.publisher(topics.PLAN, latched_qos()).publish(wrap(markov_to_plan(inst, region_policies(inst, 2))))
+    assert ros.spin_until(lambda: monitor.events is not None)
+    psi = [0.5 * (k + 1) for k in range(inst.n)]
+    res = monitor.set_parameters([P("true_psi", psi)])[0]
+    assert res.successful and np.allclose(monitor.events.model.psi, psi)
+    res = monitor.set_parameters([P("true_duration_scale", [3.0] * inst.n)])[0]
+    assert res.successful and [d.support_max for d in monitor.events.model.durations] == pytest.approx(
+        [3.0 * d.support_max for d in inst.durations])
+    for bad, needle in (([1.0] * (inst.n - 1), f"expected {inst.n} values"), ([-1.0] * inst.n, ">= 0")):
+        res = monitor.set_parameters([P("true_psi", bad)])[0]
+        assert not res.successful and needle in res.reason, res.reason
+    assert np.allclose(monitor.events.model.psi, psi)  # unchanged by the refused values
