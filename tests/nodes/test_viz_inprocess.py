@@ -38,15 +38,10 @@ def test_markers_and_poses_follow_the_patrol(ros):
     visits = ros.listen(topics.VISITS, qos=stream_qos())
     assert ros.spin_until(lambda: viz.inst is not None and viz.plan is not None and all(r.segments for r in robots))
     sent = lambda: sum(r.sent for r in robots)  # noqa: E731
-    ros.run_clock(300.0, dt=3.0, spin_per_step=0.05,
+    ros.run_clock(300.0, dt=3.0,
                   settle=lambda: all(not r.outbox for r in robots) and len(visits) == sent() == len(viz.vertex))
     t_end = ros.t
-    # the clock stands still: viz ticks at t_end with every visit in hand
-    stamped = lambda: any(m.ns == "vertices" and m.header.stamp.sec + m.header.stamp.nanosec * 1e-9  # noqa: E731
-                          >= t_end - 1e-6 for a in arrays for m in a.markers)
-    n_before = len(arrays)
-    ros.spin_until(lambda: stamped() or len(arrays) > n_before + 3, timeout=20)
-    ros.spin(0.5)
+    ros.step(t_end)  # the clock stands still: every node (viz last) ticks again at t_end, visits in hand
     assert arrays and poses
 
     # one sphere per vertex: the latest marker of each (ns, id) as a viewer keeps it
