@@ -53,7 +53,8 @@ def cmd_plan_latency(args: argparse.Namespace) -> int:
         raise ValueError("--speed-cv: only with --risk (persmon evaluate --speed-cv measures a plan)")
     bar = ProgressBar()
     try:
-        res = plan_latency(inst, args.algorithm, robots=args.robots, seed=args.seed, progress=bar)
+        opts = {"time_limit": args.time_limit, "backend": args.backend} if args.algorithm == "exact" else {}
+        res = plan_latency(inst, args.algorithm, robots=args.robots, seed=args.seed, progress=bar, **opts)
     finally:
         bar.close()
     info = {"algorithm": res.algorithm, "robots": res.robots, "runtime_s": round(res.runtime_s, 6),
@@ -202,6 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, default=None)
     pl.add_argument("-o", "--output", default=None, help="write the plan JSON here (default: stdout)")
     pl.add_argument("--compact", action="store_true", help="one-line JSON")
+    pl.add_argument("--time-limit", type=float, default=60.0,
+                    help="exact: seconds before returning the best plan and proven bound (default 60)")
+    pl.add_argument("--backend", default="model-check", choices=["model-check", "highs", "cp-sat"],
+                    help="exact: our model checker (default) or a time-expanded integer program")
     rk = pl.add_argument_group("planning for noisy travel (latency.robustness)")
     rk.add_argument("--risk", type=float, default=None, metavar="EPS",
                     help="violation probability allowed at every vertex under --speed-cv (inflated-length plan)")
@@ -248,6 +253,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .runs import add_parsers as add_run_parsers
 
     add_run_parsers(sub)  # evaluate-bag, export
+
+    from .latency.cli_bound import add_parser as add_bound
+
+    add_bound(sub, _add_instance_args, _load)
 
     try:
         from .game.cli import add_parser as add_game
