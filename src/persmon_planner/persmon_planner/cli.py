@@ -250,6 +250,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_demo_args(de)
     de.set_defaults(func=cmd_demo)
 
+    from .runs import add_parsers as add_run_parsers
+
+    add_run_parsers(sub)  # evaluate-bag, export
+
     from .latency.cli_bound import add_parser as add_bound
 
     add_bound(sub, _add_instance_args, _load)

@@ -33,7 +33,11 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="planner (walks: default orienteering-greedy; markov: default regions)")
     p.add_argument("--distributed", action="store_true",
                    help="markov: the robots improve their chains by token passing (thesis 4.7)")
-    p.add_argument("--chain-search", action="store_true", help="with --distributed: holders also run Algorithm 5")
+    p.add_argument("--chain-search", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --distributed: each token holder also improves its own chain with Algorithm 5 "
+                        "(default). Measured on two 20-vertex 4.9.1 instances it reached 1.07-1.12 x the "
+                        "centralised ascent's f against 0.90-0.96 x without, at about 5 x the computing time; "
+                        "--no-chain-search for many robots or large regions, where each search is slow")
     p.add_argument("--objective", default="random", choices=["random", "adversarial-time", "adversarial-vertex"])
     p.add_argument("--event-rate", type=float, default=1.0, help="markov: events per sim s per unit psi")
     p.add_argument("--online", action="store_true",
@@ -48,7 +52,14 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="simulated seconds (default: 3 x the time each vertex's visit pattern takes to repeat, >= 600)")
     p.add_argument("--speed", type=float, default=60.0, help="simulated seconds per wall second")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
-    p.add_argument("--timeout", type=float, default=120.0, help="wall seconds before giving up")
+    p.add_argument("--timeout", type=float, default=None,
+                   help="wall seconds before giving up (default: 1.5 x duration / speed + 60 s for start-up)")
+    p.add_argument("--viz", action=argparse.BooleanOptionalAction, default=None,
+                   help="start the viz node (/persmon/markers for RViz or Foxglove; default: with --record only, "
+                        "as it is one more process on the machine)")
+    p.add_argument("--record", action="store_true",
+                   help="also record every persmon topic, /clock, the markers and poses as a rosbag2 bag "
+                        "(MCAP) in <out>/bag (see persmon evaluate-bag, persmon export)")
     b = p.add_argument_group("driving bases (walks): robots send goal_pose / read odom of a base_sim each")
     b.add_argument("--motion", default="ideal", choices=["ideal", "base"],
                    help="ideal: positions are a function of time; base: drive simulated bases with schedule keeping")
@@ -74,8 +85,8 @@ def _env() -> dict[str, str]:
 
 def wait_ready(out: Path, specs, timeout: float) -> bool:
     """Wait until every robot and the monitor have logged that they hold the first plan."""
-    need = {s.name: ("plan 0 from" if s.executable == "robot" else "monitor: plan 0")
-            for s in specs if s.executable in ("robot", "monitor")}
+    keys = {"robot": "plan 0 from", "monitor": "monitor: plan 0", "recorder": "recording "}
+    need = {s.name: keys[s.executable] for s in specs if s.executable in keys}
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         done = [n for n, key in need.items()
@@ -126,7 +137,12 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 
 def stop(procs: list[tuple[str, subprocess.Popen]], grace: float = 10.0) -> None:
-    """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``."""
+    """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``; the
+    recorder last, so it hears everything."""
+    last = [(n, p) for n, p in procs if n == "persmon_recorder"]
+    if last and len(last) < len(procs):
+        stop([(n, p) for n, p in procs if n != "persmon_recorder"], grace)
+        procs = last
     for _, p in procs:
         if p.poll() is None:
             _signal_group(p, signal.SIGINT)
@@ -168,6 +184,30 @@ def _sim_time(out: Path) -> float:
         return 0.0
 
 
+def default_timeout(duration: float, speed: float) -> float:
+    """Wall seconds a run of ``duration`` sim s at ``speed`` x may take: 1.5 x the nominal time
+    (a loaded machine runs the clock late) plus 60 s for the processes to come up and stop."""
+    return 1.5 * duration / speed + 60.0
+
+
+def want_viz(args: argparse.Namespace) -> bool:
+    """``--viz``, by default on exactly when recording (the bag then holds the markers)."""
+    v = getattr(args, "viz", None)
+    return bool(getattr(args, "record", False)) if v is None else bool(v)
+
+
+def prepare_record(args: argparse.Namespace, out: Path) -> str:
+    """The bag directory for ``--record`` (an old one is removed: rosbag2 never overwrites), or ''."""
+    import shutil
+
+    if not getattr(args, "record", False):
+        return ""
+    bag = out.resolve() / "bag"
+    if bag.exists():
+        shutil.rmtree(bag)
+    return str(bag)
+
+
 def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
                procs: list[tuple[str, subprocess.Popen]]) -> int:
     """Start the nodes into ``procs`` (the caller stops them) and wait for the clock's end."""
@@ -193,7 +233,10 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
             victim.kill()
             print(f"persmon demo: killed robot {args.lose_robot} at t~{_sim_time(out):g}", flush=True)
         if time.monotonic() - t0 > args.timeout:
-            print("persmon demo: timed out waiting for the simulated clock", file=sys.stderr)
+            speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
+            print(f"persmon demo: timed out after {args.timeout:g} wall s at simulated t~{_sim_time(out):g} of "
+                  f"{stop_at:g} ({speed:g}x): the run was cut short there and the results below cover only "
+                  f"that part; pass a larger --timeout (or --speed) to finish it", file=sys.stderr)
             return 1
         dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
         if dead:
@@ -209,6 +252,10 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
     ``stop_at``, optionally kill a robot on the way, stop everything.  Returns the exit code and
     the monitor's summary (None, with a message, if it wrote none)."""
     out.mkdir(parents=True, exist_ok=True)
+    stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
+    speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
+    if args.timeout is None:
+        args.timeout = default_timeout(stop_at, speed)
     for f in ("summary.json", "visits.csv"):
         (out / f).unlink(missing_ok=True)
     old_handlers = {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
@@ -228,6 +275,13 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
                 signal.signal(sig, h)
     if code in (2, 130) or (code and not procs):
         return code, None
+    rec = next((s for s in specs if s.executable == "recorder"), None)
+    if rec is not None:
+        bag = Path(rec.parameters["output"])
+        ok = (bag / "metadata.yaml").is_file()
+        print(f"persmon demo: recorded {bag}" + (f" (ros2 bag info {bag}; persmon evaluate-bag {bag})" if ok else
+                                                 f": no metadata.yaml, the recorder did not stop cleanly "
+                                                 f"(see {out / 'logs'})"), flush=True)
     summary_path = out / "summary.json"
     if not summary_path.exists():
         print(f"persmon demo: the monitor wrote no summary (see {out / 'logs'})", file=sys.stderr)
@@ -250,7 +304,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          objective=args.objective, speed=args.speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
-                         estimate=args.online,
+                         estimate=args.online, record=prepare_record(args, out), viz=want_viz(args),
                          monitor_params={"change_at": float(args.change_at),
                                          "change_psi_factor": float(args.change_psi),
                                          "change_duration_factor": float(args.change_duration)})
@@ -277,9 +331,11 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
               f"converged: {dist['converged']}")
     if det.get("events"):
         lo, hi = det["f_ci95"]
+        f_final, f_avg = team_f(f0["expected_reward"], obj, float(first.start_time), float(s["time"]))
         print(f"events: {det['events']} decided, {det['detected']} detected; observed reward rate / rate = "
-              f"{det['f_estimate']:.4f} (95 % CI {lo:.4f} .. {hi:.4f}); predicted f of the plan in force at "
-              f"the start {det['predicted'].get('f', float('nan')):.4f}")
+              f"{det['f_estimate']:.4f} (95 % CI {lo:.4f} .. {hi:.4f}); predicted f of the team's final agreed "
+              f"chains {f_final:.4f}" + (f", averaged over the run as the chains changed {f_avg:.4f} (the one "
+                                         f"to compare), at the start {f0['expected_reward']:.4f}" if obj else ""))
     if args.online:
         from .plotting import save_online_figure
 
@@ -290,8 +346,42 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     team = obj[-1]["partition"] if obj else {str(r.robot): r.vertices for r in first.robots}
     png = save_partition_figure(out / "partition.png", inst, {int(r): [inst.idx(v) for v in vs]
                                                               for r, vs in team.items()})
-    print(f"wrote {png}, {summary_path}")
+    maps = save_markov_run_maps(out, inst, first, f0, det, float(s["time"]), moved=bool(obj))
+    print(f"wrote {png}, {maps}, {summary_path}")
     return code
+
+
+def save_markov_run_maps(out: Path, inst, plan: Plan, ev: dict, det: dict, t_end: float, moved: bool) -> Path:
+    """``markov_maps.png``: observed visit frequency and detection rate per vertex beside the
+    predicted ones (of the plan at the start: with adopted local moves the chains changed later)."""
+    from .plans import plan_to_chains
+    from .plotting import predicted_visit_rates, save_markov_maps
+
+    v, a, _ = read_visits(out / "visits.csv", inst)
+    start = float(plan.start_time)
+    span = max(t_end - start, 1e-9)
+    obs_visits = np.bincount(v[a >= start], minlength=inst.n) / span
+    per = det.get("per_vertex") or {}
+    obs_det = np.array([per[str(vid)]["detected"] / per[str(vid)]["events"]
+                        if str(vid) in per and per[str(vid)]["events"] else np.nan for vid in inst.ids])
+    pred_det = np.asarray(ev.get("detection", np.full(inst.n, np.nan)), dtype=float)
+    path = save_markov_maps(out / "markov_maps.png", inst, obs_visits,
+                            predicted_visit_rates(inst, list(plan_to_chains(inst, plan).values())), obs_det, pred_det)
+    if moved:
+        print("persmon demo: markov_maps.png predicts from the plan at the start; the adopted local moves "
+              "changed the chains after it", flush=True)
+    return path
+
+
+def team_f(f_start: float, adopted: list[dict], start: float, end: float) -> tuple[float, float]:
+    """The predicted f of the team's last agreed chains, and its time average over ``[start, end]``
+    (f of the chains in force, piecewise constant between adopted moves): what the observed reward
+    rate of a run whose chains changed should be compared with."""
+    times = [start] + [max(start, float(r["time"])) for r in adopted] + [end]
+    fs = [f_start] + [float(r["f"]) for r in adopted]
+    span = end - start
+    avg = sum(f * max(0.0, b - a) for f, a, b in zip(fs, times[:-1], times[1:])) / span if span > 0 else fs[-1]
+    return fs[-1], avg
 
 
 def online_changes(inst, params: dict) -> str:
@@ -392,7 +482,8 @@ def run_demo(args: argparse.Namespace) -> int:
                          motion=args.motion, base_params=base_params, planner_params=planner_params,
                          # a base silent for 2 wall s counts as stalled, however fast the clock runs
                          robot_params={k: {"stall_timeout": max(60.0, 2 * args.speed)} for k in range(robots)}
-                         if args.motion == "base" else None)
+                         if args.motion == "base" else None,
+                         record=prepare_record(args, out), viz=want_viz(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed:g}x, motion {args.motion}"
           + (f" (speed_cv {noise.speed_cv:g}, stop_rate {noise.stop_rate:g}, stop_mean {noise.stop_mean:g})"

@@ -60,19 +60,28 @@ def patrol_nodes(
     motion: str = "ideal",
     base_params: dict[str, Any] | None = None,
     planner_params: dict[str, Any] | None = None,
+    viz: bool = True,
+    record: str = "",
 ) -> list[NodeSpec]:
     """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
 
     ``motion="base"``: robot k and a ``base_sim`` (``base_params``: speed_cv, stop_rate, stop_mean,
-    max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``."""
+    max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``.
+    With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
+    extra = []
+    if viz:
+        extra.append(NodeSpec("persmon_planner", "viz", "persmon-viz", "persmon_viz", {"rate": 5.0}))
+    if record:
+        extra.append(NodeSpec("persmon_planner", "recorder", "persmon-recorder", "persmon_recorder",
+                              {"output": record, "robots": int(robots)}))
     nodes = [
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
-                  # planner, monitor, every robot (and its base) listen to /clock
-                  "wait_for": robots * (2 if base else 1) + 2}),
+                  # planner, monitor, every robot (and its base), viz and recorder listen to /clock
+                  "wait_for": robots * (2 if base else 1) + 2 + len(extra)}),
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
@@ -92,4 +101,4 @@ def patrol_nodes(
         if base:
             bp = {"robot_id": k, "seed": int(seed) * 100 + k, "engine": "kinematic", **(base_params or {})}
             nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", f"persmon_base_sim_{k}", bp, ns))
-    return nodes
+    return nodes + extra
