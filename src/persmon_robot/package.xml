@@ -16,6 +16,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>persmon_planner</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
