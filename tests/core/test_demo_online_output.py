@@ -25,8 +25,12 @@ def test_online_and_change_flags_reach_the_monitor_and_the_output(tmp_path, monk
 
     def fake(args, specs, out, robots):
         seen["monitor"] = next(s for s in specs if s.executable == "monitor").parameters
+        # what the monitor writes beside its summary: the visits it heard (here two, at vertex 0)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "visits.csv").write_text("robot,vertex,arrive,depart,plan_id\n"
+                                        f"0,{inst.ids[0]},10.0,11.0,0\n0,{inst.ids[0]},20.0,21.0,0\n")
         return 0, {"plans": [plan.to_dict()], "status": [{"event": "alive", "time": 1.0}, params],
-                   "detections": {}, "distributed": {}}
+                   "detections": {}, "distributed": {}, "time": 6000.0}
 
     monkeypatch.setattr(demo, "run_processes", fake)
     ap = argparse.ArgumentParser()

@@ -116,6 +116,12 @@ def test_algorithm_6_improves_the_team_objective():
     f0 = ob.expected_reward(model, pols)
     one = try_pair(inst, pols, 0, 1, moves=(1, 2))
     assert one is not None and ob.expected_reward(model, one) > f0
+    # rel_tol: the move returned clears the relative threshold, and one no move can clear returns None
+    subset = sorted(set(A) | set(B))
+    base = ob.local_objective(model, pols, subset)
+    gain = ob.local_objective(model, one, subset) - base
+    assert try_pair(inst, pols, 0, 1, moves=(1, 2), rel_tol=0.5 * gain / base) is not None
+    assert try_pair(inst, pols, 0, 1, moves=(1, 2), rel_tol=10.0) is None
     for objective in ("random", "adversarial-time"):
         out = distributed_improve(inst, pols, objective=objective, max_passes=3)
         key = {"random": "expected_reward", "adversarial-time": "f2"}[objective]

@@ -55,6 +55,10 @@ Chain search (option, off by default)
     ``V_r`` with Algorithm 5 (the others fixed, Observation 4.6.1 — the 4.6.2 step done locally, at most
     ``chain_evaluations`` evaluations, about 0.4 s on the 20-vertex instance) and keeps it if the team objective
     rises by more than ``chain_tol`` (relative); a turn with such a change is not clean.
+    A local move is proposed only when it raises the objective on ``V_r ∪ V_k`` by more than ``move_tol``
+    (relative, default 1e-4).  With an absolute 1e-12 a 20-vertex team with chain search kept adopting
+    moves worth < 1e-3 of f, shifting vertices one by one for 20 rounds, and never converged in 1800 s
+    (tests/core/test_distributed_processes).
 
 Token loss, duplicates, holder death
     A pass is re-sent (same ``tok``) up to ``token_retries`` times, every ``reply_timeout``, until a message under
@@ -158,7 +162,7 @@ class LocalMoveAgent:
                  moves: tuple[int, ...] = (1, 2), token_timeout: float = 30.0, reply_timeout: float = 5.0,
                  switch_delay: float = 10.0, seed: int = 0, scheme: str = "ring", token_retries: int = 3,
                  max_attempts: int = 3, chain_search: bool = False, chain_tol: float = 1e-3,
-                 chain_evaluations: int = 400) -> None:
+                 chain_evaluations: int = 400, move_tol: float = 1e-4) -> None:
         if robot_id not in team:
             raise ValueError(f"robot_id {robot_id} is not in team {sorted(team)}")
         if scheme not in ("ring", "random"):
@@ -180,6 +184,7 @@ class LocalMoveAgent:
         self.chain_search = bool(chain_search)
         self.chain_tol = float(chain_tol)
         self.chain_evaluations = int(chain_evaluations)
+        self.move_tol = float(move_tol)
         self.gen = 0
         self.alive: set[int] = set(team)
         self.stats: dict[str, Any] = {"rounds": 0, "messages_sent": 0, "moves": [], "turns": 0, "proposals": 0,
@@ -510,7 +515,8 @@ class LocalMoveAgent:
         for ki in sorted(neighbouring_robots(self.model, pols, ri), key=lambda a: ids[a]):
             if ids[ki] in self._blocked:
                 continue
-            new = try_pair(self.model, pols, ri, ki, objective=self.objective, moves=self.moves)
+            new = try_pair(self.model, pols, ri, ki, objective=self.objective, moves=self.moves,
+                           rel_tol=self.move_tol)
             if new is None:
                 continue
             info = classify_move(pols[ri], pols[ki], new[ri], new[ki])

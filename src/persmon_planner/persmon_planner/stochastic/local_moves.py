@@ -141,10 +141,11 @@ def neighbouring_robots(inst: Instance | StochasticModel, policies: Sequence[Mar
 
 
 def try_pair(inst: Instance | StochasticModel, policies: Sequence[MarkovPolicy], r: int, k: int, *,
-             objective: str = "random", moves: Sequence[int] = (1, 2, 3), tol: float = 1e-12
-             ) -> list[MarkovPolicy] | None:
+             objective: str = "random", moves: Sequence[int] = (1, 2, 3), tol: float = 1e-12,
+             rel_tol: float = 0.0) -> list[MarkovPolicy] | None:
     """Algorithm 6 for robots ``r`` and ``k``: the first local move that improves the objective on
-    ``V_r ∪ V_k`` (all robots' chains counted), as a new list of policies; ``None`` if none does."""
+    ``V_r ∪ V_k`` (all robots' chains counted) by more than ``tol + rel_tol * |objective|``, as a new
+    list of policies; ``None`` if none does."""
     model = as_model(inst)
     pr, pk = policies[r], policies[k]
     subset = sorted(set(pr.vertices) | set(pk.vertices))
@@ -166,7 +167,7 @@ def try_pair(inst: Instance | StochasticModel, policies: Sequence[MarkovPolicy],
                 val = local_objective(model, new, subset, objective)
             except ValueError:
                 continue
-            if val > base + tol:
+            if val > base + tol + rel_tol * abs(base):
                 return new
     return None
 
