@@ -46,13 +46,53 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robots", type=int, default=0, help="robots (default: fewest meeting every r(v))")
     p.add_argument("--duration", type=float, default=0.0,
                    help="simulated seconds (default: 3 x the time each vertex's visit pattern takes to repeat, >= 600)")
-    p.add_argument("--speed", type=float, default=60.0, help="simulated seconds per wall second")
+    p.add_argument("--speed", type=_speed, default=60.0,
+                   help="simulated seconds per wall second; 'max': as fast as the nodes keep up (--pace lockstep)")
+    p.add_argument("--pace", default="", choices=["", "free", "lockstep"],
+                   help="clock pace: free (default) or lockstep (never more than --window ahead of the nodes' "
+                        "progress; the default with --speed max)")
+    p.add_argument("--window", type=float, default=200.0, help="lockstep: sim s the clock may run ahead")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=120.0, help="wall seconds before giving up")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
+
+
+def _speed(text: str) -> float:
+    """``--speed``: a positive number, or ``max`` (0: unlimited, lockstep)."""
+    if text == "max":
+        return 0.0
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number > 0 or 'max', got {text!r}")
+    return v
+
+
+def pace_args(args: argparse.Namespace) -> dict:
+    """The clock's pace and window for ``patrol_nodes`` (``--speed max`` needs lockstep)."""
+    pace = args.pace or ("lockstep" if args.speed == 0 else "free")
+    if args.speed == 0 and pace != "lockstep":
+        raise SystemExit("persmon demo: --speed max needs --pace lockstep")
+    return {"pace": pace, "window": float(args.window)}
+
+
+def wait_caught_up(out: Path, stop_at: float, timeout: float) -> bool:
+    """After the clock stopped: until the monitor's summary says every robot's visits up to ``stop_at`` are in."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            s = json.loads((out / "summary.json").read_text())
+            if s["time"] >= stop_at and (s.get("liveness") or {}).get("caught_up"):
+                return True
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        time.sleep(0.2)
+    return False
 
 
 def _env() -> dict[str, str]:
@@ -132,7 +172,7 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
     # every node but the clock first; the clock starts once they all hold the plan, so no robot
     # misses the start of simulated time however slowly its process comes up
     procs = launch([s for s in specs if s.executable != "clock"], out)
-    if not wait_ready(out, specs, timeout=min(60.0, args.timeout)):
+    if not wait_ready(out, specs, timeout=min(180.0, args.timeout)):
         print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
         stop(procs)
         return 1, None
@@ -164,7 +204,8 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
                 code = 1
                 break
             time.sleep(0.2)
-        time.sleep(1.0)  # let the last visits reach the monitor
+        if code == 0 and not wait_caught_up(out, stop_at, timeout=30.0):
+            print("persmon demo: the monitor did not report every visit in within 30 s", file=sys.stderr)
     finally:
         stop(procs)
     summary_path = out / "summary.json"
@@ -189,12 +230,12 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          objective=args.objective, speed=args.speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
-                         estimate=args.online,
+                         estimate=args.online, **pace_args(args),
                          monitor_params={"change_at": float(args.change_at),
                                          "change_psi_factor": float(args.change_psi),
                                          "change_duration_factor": float(args.change_duration)})
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
-          f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed:g}x",
+          f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed or 'max'}x",
           flush=True)
     code, s = run_processes(args, specs, out, robots)
     if s is None:
@@ -277,9 +318,9 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
-                         report_period=duration / (100 if args.lose_robot is not None else 20))
+                         report_period=duration / (100 if args.lose_robot is not None else 20), **pace_args(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
-          f"{duration:g} sim s at {args.speed:g}x; {len(specs)} processes", flush=True)
+          f"{duration:g} sim s at {args.speed or 'max'}x; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)
     if summary is None:
         return 1

@@ -54,18 +54,24 @@ def patrol_nodes(
     event_rate: float = 1.0,
     estimate: bool = False,
     monitor_params: dict[str, Any] | None = None,
+    pace: str = "free",
+    window: float = 100.0,
 ) -> list[NodeSpec]:
-    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters."""
+    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
+    ``pace``/``window``: the clock's (``lockstep``: never more than ``window`` sim s ahead of the robots'
+    and the monitor's progress; ``speed`` 0 = as fast as that allows)."""
     nodes = [
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
-                  "wait_for": robots + 2}),  # planner, monitor and every robot listen to /clock
+                  "wait_for": robots + 2,  # planner, monitor and every robot listen to /clock
+                  "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed)}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
-                  "estimate": bool(estimate), **(monitor_params or {})}),
+                  "estimate": bool(estimate), "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
+                  **(monitor_params or {})}),
     ]
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),

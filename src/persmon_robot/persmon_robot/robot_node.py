@@ -20,6 +20,7 @@ from persmon_msgs_json import Plan, Status, Token, Visit, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, spin_node, subscribe_json, use_sim_time
+from persmon_planner.nodes.liveness_ros import DEFAULT_LEASE, ProgressPublisher
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
@@ -32,7 +33,9 @@ class RobotNode(Node):
     ``distributed`` (Markov plans: improve the team's chains by token passing, thesis 4.7) with
     ``objective`` (random|adversarial-time|adversarial-vertex), ``token_timeout``,
     ``switch_delay``, ``chain_search`` (see persmon_robot.token_ring) and ``alive_timeout`` (sim s
-    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout))."""
+    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)); ``lease``
+    (wall s, DDS liveliness of its progress topic ``/persmon/progress/robot_<id>``, which carries the
+    simulated time up to which every visit has been published, and how many were)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -68,7 +71,9 @@ class RobotNode(Node):
         self.segments: list[tuple[float, Any, int]] = []  # (start, motion or None, plan_id)
         self.t_done = 0.0
         self.sent = 0
-        self.outbox: deque[String] = deque()
+        self.outbox: deque[tuple[String, float]] = deque()  # (visit, its arrival time)
+        self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
+                                          float(self.declare_parameter("lease", DEFAULT_LEASE).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
@@ -229,7 +234,7 @@ class RobotNode(Node):
         k = 0
         while self.outbox and k < limit:
             try:
-                self.visit_pub.publish(self.outbox[0])
+                self.visit_pub.publish(self.outbox[0][0])
             except RCLError as exc:
                 self.get_logger().warning(f"robot {self.robot_id}: visit queue full ({exc}); "
                                           f"{len(self.outbox)} visits wait", throttle_duration_sec=5.0)
@@ -237,6 +242,11 @@ class RobotNode(Node):
             self.outbox.popleft()
             self.sent += 1
             k += 1
+
+    def report_progress(self, t: float) -> None:
+        """Processed up to ``t``; every visit published (``sent`` of them) up to ``complete``, which stops
+        at the first visit still waiting in the outbox."""
+        self.progress.publish(t, sent=self.sent, complete=min(t, self.outbox[0][1]) if self.outbox else t)
 
     def on_tick(self) -> None:
         t = now_s(self)
@@ -254,6 +264,7 @@ class RobotNode(Node):
                                  "matrix": pol.matrix.tolist()}
             self.status_pub.publish(wrap(Status(event="alive", time=t, data=data)))
         if t <= self.t_done or not self.segments:
+            self.report_progress(t)
             return
         for k, (s, motion, pid) in enumerate(self.segments):
             e = self.segments[k + 1][0] if k + 1 < len(self.segments) else float("inf")
@@ -262,11 +273,12 @@ class RobotNode(Node):
                 continue
             b = motion.visits(lo, hi)
             for v, a, d in zip(b.vertex, b.arrive, b.depart):
-                self.outbox.append(wrap(Visit(robot=self.robot_id, vertex=self.inst.ids[int(v)],
-                                              arrive=float(a), depart=float(d), plan_id=pid)))
+                self.outbox.append((wrap(Visit(robot=self.robot_id, vertex=self.inst.ids[int(v)],
+                                               arrive=float(a), depart=float(d), plan_id=pid)), float(a)))
                 self.last_vertex, self.last_depart = int(v), float(d)
         self.t_done = t
         self.flush()
+        self.report_progress(t)
         # drop segments entirely in the past
         while len(self.segments) > 1 and self.segments[1][0] <= self.t_done:
             self.segments.pop(0)

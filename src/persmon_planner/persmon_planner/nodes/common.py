@@ -26,8 +26,13 @@ def now_s(node: Node) -> float:
     return node.get_clock().now().nanoseconds * 1e-9
 
 
-def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos) -> object:
+def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos, drain: int = 0,
+                   **kwargs) -> object:
     """Subscribe to JSON messages of type ``cls``; malformed ones are logged and dropped.
+    ``kwargs`` go to ``create_subscription`` (e.g. ``event_callbacks``).  ``drain``: after each
+    message, also handle up to this many more that are already queued (one executor round costs
+    O(entities of the node); a busy stream such as the visits would otherwise be read one
+    message per round).
 
     The callback's own exceptions are logged too, so one bad message never stops the node.
     """
@@ -46,7 +51,16 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
             counter["dropped"] += 1
             node.get_logger().error(f"dropped {cls.TYPE} message on {topic}: {type(exc).__name__}: {exc}")
 
-    sub = node.create_subscription(String, topic, _cb, qos)
+    def _drain(msg: String) -> None:
+        _cb(msg)
+        for _ in range(drain):
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                return
+            _cb(got[0])
+
+    sub = node.create_subscription(String, topic, _drain if drain else _cb, qos, **kwargs)
     sub.persmon_dropped = counter  # type: ignore[attr-defined]
     return sub
 
