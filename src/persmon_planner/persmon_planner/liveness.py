@@ -49,9 +49,10 @@ class RobotLiveness:
 
 @dataclass
 class LivenessWatch:
-    """Parameters: ``stuck_timeout`` (wall s without progress once the monitor's time is past
-    it), ``join_timeout`` (wall s a robot of the plan may stay unheard), ``expected_lag``, ``timeout`` (sim s, fixed visit limit; 0 = the plan's
-    ``2 g + D + 5``), ``diameter`` (D)."""
+    """Parameters: ``stuck_timeout`` (wall s without progress once the monitor's time is past it),
+    ``join_timeout`` (wall s a robot of the plan may stay unheard), ``expected_lag`` (sim s of lag by
+    design before "behind"), ``timeout`` (sim s, fixed visit limit; 0 = the plan's ``2 g + D + 5``),
+    ``diameter`` (D)."""
 
     stuck_timeout: float = 10.0
     join_timeout: float = 30.0

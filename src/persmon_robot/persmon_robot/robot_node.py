@@ -228,9 +228,13 @@ class RobotNode(Node):
 
     def flush(self, limit: int = 100) -> None:
         """Publish queued visits in order; a full DDS queue (a slow reader under KEEP_ALL) makes
-        ``publish`` fail, and the rest wait for the next tick, so no visit is lost or reordered."""
+        ``publish`` fail, and the rest wait for the next tick, so no visit is lost or reordered.
+        With no matched reader at all (a link cut for longer than the DDS participant lease) they
+        wait too, and go out when the reader is matched again."""
         from rclpy._rclpy_pybind11 import RCLError
 
+        if self.outbox and self.visit_pub.get_subscription_count() == 0:
+            return  # nobody to hear them (e.g. a cut link, the reader's participant dropped): they wait
         k = 0
         while self.outbox and k < limit:
             try:

@@ -95,8 +95,9 @@ class ClockNode(Node):
         for name, _types in self.get_topic_names_and_types():
             if name.startswith(prefix) and name not in self.subs:
                 rep = self.reporters[name] = Reporter()
-                self.subs[name] = subscribe_progress(self, name[len(prefix):], lambda st, r=rep: self.on_progress(r, st),
-                                                     lambda alive, r=rep: setattr(r, "alive", alive), self.lease)
+                self.subs[name] = subscribe_progress(
+                    self, name[len(prefix):], lambda st, r=rep: self.on_progress(r, st),
+                    lambda alive, r=rep: setattr(r, "alive", alive), self.lease)
 
     def on_progress(self, rep: Reporter, st: Status) -> None:
         if rep.progress is None or st.time > rep.progress:

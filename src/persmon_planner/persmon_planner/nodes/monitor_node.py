@@ -7,7 +7,6 @@ logs a summary at shutdown.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from ..detections import EventBook
 from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
+from ..visit_log import VisitCsv
 from .common import now_s, spin_node, subscribe_json, use_sim_time
 from .liveness_ros import DEFAULT_LEASE, MonitorLiveness
 
@@ -44,7 +44,9 @@ class MonitorNode(Node):
     ``replan`` (ask the planner for a new plan on a loss or return), ``replan_window`` (wall s; one
     re-plan per change of the live set within it), ``expected_lag`` (sim s of lag by design, e.g. a
     lockstep clock's window, before a robot is reported behind) and
-    ``replan_delay`` (sim s between the request and the new plan's start time); online estimation
+    ``replan_delay`` (sim s between the request and the new plan's start time); ``history`` (sim s of
+    visits kept one by one for walk plans, older ones folded into per-vertex statistics; 0 = all);
+    online estimation
     (persmon_planner.online): ``estimate``, ``estimate_strength``, ``estimate_threshold`` and
     ``estimate_durations`` (also learn a duration scale per vertex, GapEstimator; else psi only,
     ArrivalEstimator); ``true_psi`` and ``true_duration_scale`` change the simulated truth mid-run, as
@@ -70,6 +72,8 @@ class MonitorNode(Node):
                                     window=float(self.declare_parameter("replan_window", 1.0).value),
                                     expected_lag=float(self.declare_parameter("expected_lag", 0.0).value))
         self.watch = self.live.watch
+        self.history = float(self.declare_parameter("history", 20000.0).value)
+        self.csv: VisitCsv | None = None
         self.last_emit = 0.0
         self.estimate = bool(self.declare_parameter("estimate", True).value)
         self.est_strength = float(self.declare_parameter("estimate_strength", 50.0).value)
@@ -392,6 +396,8 @@ class MonitorNode(Node):
             self.write_outputs(now)  # the clock stopped and every visit is in: the final state, on disk
         if now - self.last_report >= self.report_period:
             self.last_report = now
+            if self.tracker is not None:
+                self.fold_history(now)
             rep = self.report(now)
             if rep is not None:
                 self.lat_pub.publish(wrap(rep))
@@ -432,12 +438,17 @@ class MonitorNode(Node):
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(self.summary(now, rep), indent=1) + "\n")
         if self.tracker is not None and self.inst is not None:
-            with open(out / "visits.csv", "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["robot", "vertex", "arrive", "depart", "plan_id"])
-                tr = self.tracker
-                for k in np.argsort(np.asarray(tr.arrive), kind="stable"):
-                    w.writerow([tr.robot[k], self.inst.ids[tr.vertex[k]], tr.arrive[k], tr.depart[k], tr.plan[k]])
+            self.csv = self.csv or VisitCsv(out / "visits.csv", self.inst.ids)
+            self.csv.write(self.tracker)
+
+    def fold_history(self, now: float) -> None:
+        """Bounded history for walk plans (Markov events and attacks read every visit): forget visits
+        older than ``history`` sim s; their gaps stay in the tracker's statistics, rows go to visits.csv."""
+        if self.history > 0 and self.plan is not None and self.plan.kind == "walks" and not self.attacks:
+            rows = self.tracker.fold(now - self.history)
+            if rows and self.output_dir:
+                self.csv = self.csv or VisitCsv(Path(self.output_dir) / "visits.csv", self.inst.ids)
+                self.csv.archive(rows)
 
     def on_shutdown(self) -> None:
         now = now_s(self)
