@@ -23,7 +23,8 @@ def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
     if p.returncode == SKIP:
         pytest.skip(p.stdout.strip())
     # the script checks each claim against the monitor's summary and its own recomputation from visits.csv
-    for claim in ("robot lost after the cut", "re-planned for the rest", "latencies meet the new plan until the restore",
+    for claim in ("robot lost after the cut", "re-planned for the rest",
+                  "latencies meet the new plan until the restore",
                   "robot back after the restore", "re-planned in", "every visit published reached the monitor"):
         assert f"ok   {claim}" in p.stdout, p.stdout + p.stderr
     assert p.returncode == 0, p.stdout + p.stderr
