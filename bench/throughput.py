@@ -49,7 +49,7 @@ def run(inst: Path, robots: int, speed: str, duration: float, out: Path) -> dict
 
     args = [str(BIN / "persmon"), "demo", "--instance", str(inst), "--algorithm", "latency-walks",
             "--robots", str(robots), "--duration", str(duration), "--speed", speed, "--out", str(out),
-            "--timeout", str(600)]
+            "--timeout", str(600), "--drain-timeout", "300"]
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     t0 = time.monotonic()

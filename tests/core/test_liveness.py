@@ -118,3 +118,20 @@ def test_debouncer_one_replan_per_change_within_the_window():
     # the next change waits a full window
     d.changed(3.6)
     assert d.poll({0, 1, 2}, 4.5) is None and d.poll({0, 1, 2}, 4.6) == {0, 1, 2}
+
+
+def test_held_until_follows_the_visits_the_monitor_holds():
+    """The monitor's own progress (what a lockstep clock waits for): the time up to which it holds every
+    visit of every live robot, from the robots' (sent, complete) reports matched against visits received."""
+    w = watch(expected_lag=1000.0)
+    w.on_progress(0, 10.0, sent=2, wall=0.1)
+    w.on_progress(1, 10.0, sent=0, wall=0.1)
+    w.on_progress(0, 20.0, sent=3, wall=0.2)
+    assert w.held_until() == 0.0  # robot 0's visits are not in yet
+    w.on_visit(0, 1.0, 1.0, 0.3)
+    w.on_visit(0, 5.0, 5.0, 0.3)
+    assert w.held_until() == 10.0
+    w.on_visit(0, 15.0, 15.0, 0.4)
+    assert w.held_until() == 10.0  # robot 1 reported only up to 10
+    w.on_progress(1, 30.0, sent=0, wall=0.5)
+    assert w.held_until() == 20.0

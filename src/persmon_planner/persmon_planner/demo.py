@@ -54,6 +54,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--window", type=float, default=200.0, help="lockstep: sim s the clock may run ahead")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=120.0, help="wall seconds before giving up")
+    p.add_argument("--drain-timeout", type=float, default=60.0,
+                   help="wall s to wait, after the clock stopped, for the monitor to hold every visit")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
@@ -204,8 +206,9 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
                 code = 1
                 break
             time.sleep(0.2)
-        if code == 0 and not wait_caught_up(out, stop_at, timeout=30.0):
-            print("persmon demo: the monitor did not report every visit in within 30 s", file=sys.stderr)
+        if code == 0 and not wait_caught_up(out, stop_at, timeout=args.drain_timeout):
+            print(f"persmon demo: the monitor did not hold every visit within {args.drain_timeout:g} s "
+                  f"(the machine cannot keep up)", file=sys.stderr)
     finally:
         stop(procs)
     summary_path = out / "summary.json"

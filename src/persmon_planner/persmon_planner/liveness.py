@@ -22,6 +22,7 @@ the monitor's time, never earlier than a time already reported.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 INF = float("inf")
@@ -37,6 +38,8 @@ class RobotLiveness:
     waiting_wall: float | None = None  # wall time the monitor's time first passed that progress
     sent: int = 0  # visits the robot had published when it reported ``progress``
     complete: float = -INF  # simulated time up to which those ``sent`` visits are all its visits
+    pending: deque = field(default_factory=deque)  # (sent, complete) reports not yet matched by visits
+    have_until: float = -INF  # the monitor holds every visit of this robot up to this simulated time
     received: int = 0  # visits of this robot the monitor has received
     last_visit: float = -INF  # end (departure) of its latest visit, simulated
     heard_wall: float | None = None  # wall time first heard from
@@ -89,6 +92,8 @@ class LivenessWatch:
         c = t if complete is None else min(t, complete)
         if int(sent) >= st.sent:
             st.sent, st.complete = int(sent), max(st.complete, c)
+            st.pending.append((st.sent, st.complete))
+            self._settle(st)
         if st.heard_wall is None:
             st.heard_wall = wall
         if t > st.progress:
@@ -100,6 +105,18 @@ class LivenessWatch:
             st.heard_wall = wall
         st.received += 1
         st.last_visit = max(st.last_visit, arrive, depart)
+        self._settle(st)
+
+    @staticmethod
+    def _settle(st: RobotLiveness) -> None:
+        while st.pending and st.pending[0][0] <= st.received:
+            st.have_until = max(st.have_until, st.pending.popleft()[1])
+
+    def held_until(self) -> float:
+        """The simulated time up to which the monitor holds every visit of every live robot (its own
+        progress, for a lockstep clock; +inf with no robot)."""
+        return min((st.have_until for st in self.robots.values() if st.lost is None and st.heard_wall is not None),
+                   default=INF)
 
     # ------------------------------------------------------------------ decisions
     def live(self) -> set[int]:

@@ -54,8 +54,11 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
     def _drain(msg: String) -> None:
         _cb(msg)
         for _ in range(drain):
-            with sub.handle:
-                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - shutting down (invalid context): the executor stops anyway
+                return
             if got is None:
                 return
             _cb(got[0])

@@ -115,7 +115,7 @@ class MonitorLiveness:
 
     def tick(self, now: float) -> None:
         wall = time.monotonic()
-        self.own.publish(now)
+        self.own.publish(min(now, self.watch.held_until()))  # the monitor's progress: visits held
         log = self.node.get_logger()
         changed = False
         for kind, r, t, why in self.watch.check(now, wall):
