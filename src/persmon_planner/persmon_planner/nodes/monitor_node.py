@@ -242,6 +242,9 @@ class MonitorNode(Node):
         self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_status(self, st: Status) -> None:
+        if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots
+            self.status_log.append({"event": st.event, "time": st.time, **st.data})
+            return
         if st.event == "attack":
             self.attacks.append(self.parse_attack(st))
             return
