@@ -77,6 +77,7 @@ class RobotNode(Node):
         self.t_done = 0.0
         self.sent = 0
         self.outbox: deque[tuple[String, float]] = deque()  # (visit, its arrival time)
+        self.had_reader = False
         self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
                                           float(self.declare_parameter("lease", DEFAULT_LEASE).value))
         self.last_vertex: int | None = None
@@ -241,12 +242,15 @@ class RobotNode(Node):
     def flush(self, limit: int = 100) -> None:
         """Publish queued visits in order; a full DDS queue (a slow reader under KEEP_ALL) makes
         ``publish`` fail, and the rest wait for the next tick, so no visit is lost or reordered.
-        With no matched reader at all (a link cut for longer than the DDS participant lease) they
-        wait too, and go out when the reader is matched again."""
+        Once a reader has been matched, while none is (a link cut for longer than the DDS participant
+        lease) they wait too, and go out when a reader is matched again."""
         from rclpy._rclpy_pybind11 import RCLError
 
-        if self.outbox and self.visit_pub.get_subscription_count() == 0:
-            return  # nobody to hear them (e.g. a cut link, the reader's participant dropped): they wait
+        if self.outbox:
+            readers = self.visit_pub.get_subscription_count()
+            self.had_reader = self.had_reader or readers > 0
+            if self.had_reader and readers == 0:
+                return  # the readers are gone (e.g. a cut link, their participant dropped): the visits wait
         k = 0
         while self.outbox and k < limit:
             try:
