@@ -19,11 +19,12 @@ from persmon_planner.stochastic.objective import as_model
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "known bug, found by the visit-based check below (session 3): in the 3-robot 4.9.1 run the recorded "
-    "visits after the last adopted move show each robot staying at one vertex of its region (robot 0 at "
-    "vertex 17 from t ~ 200 while 'switching to a chain on 12 vertices'), so what the robots run is not "
-    "the agreed chains whose f the monitor reports; the estimate from visits is then reducible. Open in "
-    "issue 16's follow-up; the test stays so that the fix is seen to pass."))
+    "open finding of the visit-based check below (session 3): in the 3-robot 4.9.1 run each robot's "
+    "recorded visits after the last adopted move stay at one vertex of its region (robot 0 at vertex 17 "
+    "for 1212 consecutive steps while its agreed set has 12 vertices), so the chain estimated from them "
+    "is reducible. Either the robots do not run the agreed chains, or chain search agreed on chains with "
+    "a near-absorbing stay (P[17,17] > 0.998), whose mixing time dwarfs this 1300 s window; the heartbeats' "
+    "chains tell which. The test stays so that the fix is seen to pass."))
 def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     inst = random_stochastic_instance(20, seed=1)  # 4.9.1's construction
     path = tmp_path / "s20.json"
