@@ -19,12 +19,11 @@ from persmon_planner.stochastic.objective import as_model
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "open finding of the visit-based check below (session 3): in the 3-robot 4.9.1 run each robot's "
-    "recorded visits after the last adopted move stay at one vertex of its region (robot 0 at vertex 17 "
-    "for 1212 consecutive steps while its agreed set has 12 vertices), so the chain estimated from them "
-    "is reducible. Either the robots do not run the agreed chains, or chain search agreed on chains with "
-    "a near-absorbing stay (P[17,17] > 0.998), whose mixing time dwarfs this 1300 s window; the heartbeats' "
-    "chains tell which. The test stays so that the fix is seen to pass."))
+    "the visit-based estimate of f below cannot work on the chains this run agrees on (session 3): chain "
+    "search converges to near-absorbing stays. The in-memory token ring on the same instance ends with "
+    "diagonals 0.9992, 1.0 and 0.9998 (f = 23.00), and the process run's visits show robot 0 at vertex 17 "
+    "for 1212 consecutive steps, so a 1300 s window holds one sojourn and the estimated chain is "
+    "reducible. Check the visits against the heartbeats' chains (transition likelihood) instead."))
 def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     inst = random_stochastic_instance(20, seed=1)  # 4.9.1's construction
     path = tmp_path / "s20.json"
