@@ -22,6 +22,14 @@ from ..instance import InstanceError
 M = TypeVar("M", bound=Message)
 
 
+def log_at_shutdown(node: Node, msg: str) -> None:
+    """Log ``msg`` from a shutdown hook; the ROS logger may already be gone then, so print instead."""
+    try:
+        node.get_logger().info(msg)
+    except Exception:  # noqa: BLE001 - logging may already be shut down
+        print(msg, flush=True)
+
+
 def use_sim_time(node: Node) -> None:
     """Every persmon node but the clock runs on /clock (thesis time is simulated time)."""
     node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])

@@ -36,7 +36,7 @@ from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, RobotWatch, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
 from ..stochastic.model import check_team_view
-from .common import guard, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import guard, log_at_shutdown, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 def _num(x: float) -> float | None:
@@ -482,10 +482,7 @@ class MonitorNode(Node):
         if rep is not None:
             msg = (f"monitor summary at t={now:g}: {len(self.tracker)} visits, max latency "
                    f"{rep.max_latency}, violations {rep.violations}")
-            try:
-                self.get_logger().info(msg)
-            except Exception:  # noqa: BLE001 - logging may already be shut down
-                print(msg, flush=True)
+            log_at_shutdown(self, msg)
 
 
 def main(args: list[str] | None = None) -> int:

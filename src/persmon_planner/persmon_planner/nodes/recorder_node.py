@@ -21,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from persmon_msgs_json import topics
 
-from .common import spin_node
+from .common import log_at_shutdown, spin_node
 
 DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/(pose|odom))$"
 LATCHED = {topics.INSTANCE, topics.PLAN}
@@ -126,10 +126,7 @@ class RecorderNode(Node):
             self.writer.close()
             self.writer = None
             msg = f"recorder: {self.count} messages on {len(self.conns)} topics in {self.output}"
-            try:
-                self.get_logger().info(msg)
-            except Exception:  # noqa: BLE001 - logging may already be shut down
-                print(msg, flush=True)
+            log_at_shutdown(self, msg)
 
 
 def main(args: list[str] | None = None) -> int:
