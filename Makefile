@@ -39,10 +39,12 @@ demo: $(VENV)/.pkgs
 	mkdir -p out
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))} $(BIN)/persmon demo $(DEMO_ARGS)
 
-## test: every test (library, nodes in-process and as processes, colcon build)
+## test: every test (library, nodes in-process and as processes, colcon build);
+## TESTS=... runs a subset, PYTEST_ARGS=... adds pytest options
+TESTS ?= tests src/persmon_msgs_json/test src/persmon_planner/test src/persmon_robot/test
 test: $(VENV)/.pkgs $(VENV)/.dev
 	mkdir -p out
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 101 ))} $(BIN)/python -m pytest tests src/persmon_msgs_json/test src/persmon_planner/test src/persmon_robot/test $(PYTEST_ARGS)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 101 ))} $(BIN)/python -m pytest $(TESTS) $(PYTEST_ARGS)
 
 lint: $(VENV)/.dev
 	$(BIN)/ruff check src tests bench
