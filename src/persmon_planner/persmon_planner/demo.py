@@ -87,13 +87,15 @@ def _env() -> dict[str, str]:
 
 
 def wait_ready(out: Path, specs, timeout: float) -> bool:
-    """Wait until every robot and the monitor have logged that they hold the first plan."""
-    keys = {"robot": "plan 0 from", "monitor": "monitor: plan 0", "recorder": "recording "}
+    """Wait until every robot and the monitor have logged that they hold the first plan, and the
+    monitor that it has matched every robot's visit publisher (a visit sent before that is lost)."""
+    keys = {"robot": ("plan 0 from",), "monitor": ("monitor: plan 0", "monitor: hears "), "recorder": ("recording ",)}
     need = {s.name: keys[s.executable] for s in specs if s.executable in keys}
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         done = [n for n, key in need.items()
-                if (out / "logs" / f"{n}.log").exists() and key in (out / "logs" / f"{n}.log").read_text()]
+                if (out / "logs" / f"{n}.log").exists()
+                and all(k in (out / "logs" / f"{n}.log").read_text() for k in key)]
         if len(done) == len(need):
             return True
         time.sleep(0.2)

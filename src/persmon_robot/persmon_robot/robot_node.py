@@ -47,7 +47,8 @@ class RobotNode(Node):
     without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)).
     ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
     through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion).
-    ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none)."""
+    ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
+    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` has been matched yet."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -87,6 +88,8 @@ class RobotNode(Node):
         self.t_done = 0.0
         self.sent = 0
         self.outbox: deque[String] = deque()
+        self.outbox_limit = int(self.declare_parameter("outbox_limit", 100_000).value)
+        self.had_reader = False
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.base = None
@@ -258,9 +261,20 @@ class RobotNode(Node):
 
     def flush(self, limit: int = 100) -> None:
         """Publish queued visits in order; a full DDS queue (a slow reader under KEEP_ALL) makes
-        ``publish`` fail, and the rest wait for the next tick, so no visit is lost or reordered."""
+        ``publish`` fail, and the rest wait for the next tick, so no visit is lost or reordered.
+        Until a reader is matched at all they wait too (a base's first arrival at its start vertex can
+        come before DDS has matched the monitor); at most ``outbox_limit`` wait, the oldest dropped."""
         from rclpy._rclpy_pybind11 import RCLError
 
+        if self.outbox and not self.had_reader:
+            if self.visit_pub.get_subscription_count() == 0:
+                while len(self.outbox) > self.outbox_limit:
+                    self.outbox.popleft()
+                    self.get_logger().warning(f"robot {self.robot_id}: no reader of {topics.VISITS}; "
+                                              f"dropping the oldest of {self.outbox_limit} waiting visits",
+                                              throttle_duration_sec=5.0)
+                return
+            self.had_reader = True
         k = 0
         while self.outbox and k < limit:
             try:

@@ -105,6 +105,7 @@ class MonitorNode(Node):
         self.early: list[Visit] = []
         self.last_report = 0.0
         self.dropped = 0
+        self.heard = 0  # visit publishers matched when last logged (the demo starts the clock once all are)
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
@@ -418,6 +419,11 @@ class MonitorNode(Node):
 
     def on_tick(self) -> None:
         now = now_s(self)
+        if self.plan is not None and self.heard < len(self.plan.robots):
+            n = self.count_publishers(topics.VISITS)
+            if n >= len(self.plan.robots):
+                self.heard = n
+                self.get_logger().info(f"monitor: hears {n} visit publishers")
         if self.change_at > 0 and now >= self.change_at and self.events is not None:
             self.change_at = 0.0  # once
             self.set_true_arrivals((self.inst.psi * self.change_psi).tolist())
