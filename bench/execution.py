@@ -2,6 +2,7 @@
 
     python bench/execution.py            # 1000 Monte Carlo runs per evaluation
     python bench/execution.py --quick    # 200 runs, speed_cv 0 and 0.2 only
+    python bench/execution.py --timing   # only the Monte Carlo run-time table
 
 Instances: the shipped one (12 vertices), 3.6.1 instances n = 30 and 60 (``persmon generate latency
 --n N --seed 1``), and the patrolling_sim maps ``1r5`` and ``grid`` with constraints drawn by the
@@ -9,7 +10,8 @@ Instances: the shipped one (12 vertices), 3.6.1 instances n = 30 and 60 (``persm
 For each speed_cv: the plan for exact travel, and the plan of ``persmon plan latency --risk 0.05``
 (inflation chosen on a 300-run Monte Carlo with seed 0), both evaluated on a fresh Monte Carlo
 (seed 12345) of the noise model of ``persmon_planner.latency.robustness`` with schedule keeping,
-horizon 20 longest periods.  Then the run time of that Monte Carlo: 1000 runs of the n = 60 plan.
+horizon 20 longest periods.  Then the run time of that Monte Carlo: 1000 runs of the n = 60 plan,
+wall and CPU time of five repetitions, with the machine's load average beside them.
 Raw numbers: ``bench/out/execution.json``.
 """
 
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -53,20 +56,20 @@ def instances() -> list[tuple[str, object]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--timing", action="store_true", help="only the Monte Carlo run-time table")
     args = ap.parse_args()
     runs = 200 if args.quick else 1000
     cvs = [0.0, 0.2] if args.quick else [0.0, 0.1, 0.2, 0.3]
     risk = 0.05
     raw: dict = {}
+    if args.timing:
+        return timing(raw, args)
     print("| instance | speed_cv | robots (exact-travel plan) | max violation prob. | "
           f"robots (--risk {risk}) | inflation | max violation prob. (--risk) |")
     print("|---|---|---|---|---|---|---|")
-    n60 = None
     for name, inst in instances():
         log(name)
         nominal = plan_latency(inst, ALG)
-        if inst.n == 60:
-            n60 = (inst, nominal.walks)
         raw[name] = {}
         for cv in cvs:
             noise = NoiseModel(cv)
@@ -83,20 +86,38 @@ def main() -> int:
             fmt = lambda x: "-" if x is None else f"{x:.3f}"  # noqa: E731
             print(f"| {name} | {cv:g} | {nominal.robots} | {fmt(ev['max_violation_probability'])} | "
                   f"{'-' if rob is None else rob} | {'-' if infl is None else f'{infl:g}'} | {fmt(pr)} |", flush=True)
-    inst, walks = n60
+    timing(raw, args)
+    return 0
+
+
+def timing(raw: dict, args: argparse.Namespace) -> int:
+    """The Monte Carlo's run time: 1000 runs of the n = 60 plan, wall and CPU, five repetitions."""
+    inst = next(i for name, i in instances() if name == "3.6.1 n=60")
+    walks = plan_latency(inst, ALG).walks
+    noise = NoiseModel(0.2, 0.01, 5.0)
+    evaluate_robustness(inst, walks, noise, runs=50, seed=0)  # warm-up (imports, caches)
     times, cpu = [], []
-    for rep in range(3):
+    load0 = os.getloadavg()[0]
+    for rep in range(5):
         t0, c0 = time.perf_counter(), time.process_time()
-        evaluate_robustness(inst, walks, NoiseModel(0.2, 0.01, 5.0), runs=1000, seed=rep)
+        evaluate_robustness(inst, walks, noise, runs=1000, seed=rep)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
-    print(f"\nMonte Carlo run time, n = 60 plan ({len(walks)} robots), 1000 runs, speed_cv 0.2 with halts: "
-          f"wall best {min(times):.2f} s, median {sorted(times)[1]:.2f} s; CPU best {min(cpu):.2f} s "
-          f"(target < 5 s; wall time depends on the machine's load)")
+    load1 = os.getloadavg()[0]
+    med = lambda x: sorted(x)[len(x) // 2]  # noqa: E731
+    print(f"\nMonte Carlo run time: n = 60 plan ({len(walks)} robots), 1000 runs, speed_cv 0.2 with halts "
+          "(rate 0.01, mean 5), five repetitions (target: wall < 5 s)\n")
+    print("| measure | best (s) | median (s) | worst (s) | load average (1 min) | target met (wall, worst) |")
+    print("|---|---|---|---|---|---|")
+    print(f"| wall | {min(times):.2f} | {med(times):.2f} | {max(times):.2f} | {load0:.1f} -> {load1:.1f} | "
+          f"{'yes' if max(times) < 5 else 'NO'} |")
+    print(f"| CPU | {min(cpu):.2f} | {med(cpu):.2f} | {max(cpu):.2f} | | |")
     raw["mc_runtime_s"] = times
     raw["mc_cpu_s"] = cpu
+    raw["mc_loadavg"] = [load0, load1]
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / f"execution{'_quick' if args.quick else ''}.json").write_text(json.dumps(raw, indent=1, default=str))
+    suffix = "_timing" if args.timing else ("_quick" if args.quick else "")
+    (OUT / f"execution{suffix}.json").write_text(json.dumps(raw, indent=1, default=str))
     return 0
 
 

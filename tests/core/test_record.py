@@ -141,3 +141,55 @@ def test_export_patrolling_sim_layout(run, tmp_path):
                 want_min = x
         assert float(mn) == pytest.approx(want_min, abs=0.05)
         assert intf == "0" and float(t) % 180 == 0
+
+
+@pytest.fixture(scope="module")
+def markov_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec_markov") / "demo"
+    p = subprocess.run([str(EXE), "demo", "--kind", "markov", "--record", "--no-viz", "--speed", "150",
+                        "--duration", "600", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return out
+
+
+def uniform_exposure(arrivals: np.ndarray, low: float, high: float, t0: float, t1: float, dt: float = 0.01) -> float:
+    """Expected detections per unit psi of events appearing in (t0, t1] at one vertex, by a midpoint
+    rule over the appearance time t: an event of duration L ~ U(low, high) is caught iff the first
+    arrival a(t) >= t comes within L, so it contributes P(L >= a(t) - t)."""
+    t = np.arange(t0 + dt / 2, t1, dt)
+    a = np.sort(arrivals)
+    k = np.searchsorted(a, t, side="left")
+    wait = np.where(k < len(a), a[np.minimum(k, len(a) - 1)] - t, np.inf)
+    surv = np.clip((high - wait) / (high - low), 0.0, 1.0) if high > low else (wait <= high).astype(float)
+    return float(surv.sum() * dt)
+
+
+def test_evaluate_bag_on_a_markov_run_equals_the_live_monitor(markov_run):
+    """Chapter 4 run: the latency table recomputed from the bag, and the detections, equal what the
+    live monitor reported (summary.json); the expected detections given the visits match a direct
+    numerical integration of eq. 4.3 conditioned on the recorded arrivals."""
+    p = subprocess.run([str(EXE), "evaluate-bag", str(markov_run / "bag")], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    summary = json.loads((markov_run / "summary.json").read_text())
+    assert got["kind"] == "markov" == summary["plan"]["kind"]
+    live = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
+    assert got["latency"] == live
+    assert got["visit_count"] == {str(v["vertex"]): v["visits"] for v in summary["latency"]["vertices"]}
+    assert got["visits"] == summary["visits"] and got["violations"] == summary["latency"]["violations"]
+    # the monitor's final detection summary is in the bag (published at stop_at), equal to summary.json's
+    det = got["detections"]
+    assert det["monitor"] == summary["detections"] and summary["detections"]["events"] > 0
+    # expected detections given the visits, recomputed here from visits.csv
+    inst = load_instance(default_instance_path())
+    rows = list(csv.DictReader(open(markov_run / "visits.csv")))
+    t0, t1 = det["window"]
+    longest = max(v.duration.high for v in inst.vertices)  # every event of (t0, t1] is decided by the end
+    assert t0 == 0.0 and summary["time"] - longest - 1 <= t1 <= summary["time"] - longest
+    for j, vid in enumerate(inst.ids):
+        d = inst.vertices[j].duration
+        arr = np.array([float(r["arrive"]) for r in rows if r["vertex"] == str(vid)])
+        want = inst.psi[j] * uniform_exposure(arr[arr > t0], d.low, d.high, t0, t1)
+        assert det["expected_per_unit_rate"][str(vid)] == pytest.approx(want, rel=1e-3, abs=1e-3), vid
+        assert det["visit_frequency"][str(vid)] == pytest.approx(len(arr) / summary["time"])

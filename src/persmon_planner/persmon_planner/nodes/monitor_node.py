@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import csv
 import json
+import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +57,10 @@ class MonitorNode(Node):
     ``estimate_durations`` (also learn a duration scale per vertex, GapEstimator; else psi only,
     ArrivalEstimator); ``true_psi`` and ``true_duration_scale`` change the simulated truth mid-run, as
     do ``change_at`` (sim s; 0 = never) with ``change_psi_factor`` and ``change_duration_factor`` (every
-    vertex's psi and event duration multiplied, once)."""
+    vertex's psi and event duration multiplied, once).  ``stop_at`` (sim s; 0 = none): the run's end;
+    once simulated time has stood there for ``final_hold`` wall s (the last visits in), the monitor
+    publishes a final latency report and detection summary, the same as its summary.json at
+    shutdown, so a recording holds them (after a SIGINT rclpy can no longer publish)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_monitor"), **kwargs)
@@ -78,6 +83,10 @@ class MonitorNode(Node):
         self.change_at = float(self.declare_parameter("change_at", 0.0).value)
         self.change_psi = float(self.declare_parameter("change_psi_factor", 1.0).value)
         self.change_duration = float(self.declare_parameter("change_duration_factor", 1.0).value)
+        self.stop_at = float(self.declare_parameter("stop_at", 0.0).value)
+        self.final_hold = float(self.declare_parameter("final_hold", 0.5).value)
+        self.at_end_since: float | None = None  # steady time at which sim time first reached stop_at
+        self.final_sent = False
         if self.change_at > 0 and not (self.change_psi >= 0 and self.change_duration > 0):
             self.get_logger().error(f"change_psi_factor must be >= 0 and change_duration_factor > 0, got "
                                     f"{self.change_psi!r} and {self.change_duration!r}; no change will be made")
@@ -431,6 +440,13 @@ class MonitorNode(Node):
         if self.inst is not None:
             self.check_robots(now)
             self.check_attacks(now)
+        if self.stop_at > 0 and now >= self.stop_at and not self.final_sent:
+            t_wall = time.monotonic()
+            if self.at_end_since is None:
+                self.at_end_since = t_wall
+            if t_wall - self.at_end_since >= self.final_hold:
+                self.final_sent = True
+                self.last_report = -math.inf  # the final report goes out now
         if now - self.last_report >= self.report_period:
             self.last_report = now
             rep = self.report(now)
