@@ -18,7 +18,7 @@ setup(
         # `ros2 run` only looks in lib/<pkg>/; pip puts console scripts in bin/, so the
         # executables are also shipped as data files (colcon puts console scripts there too).
         ("lib/" + package_name, ["scripts/planner", "scripts/monitor", "scripts/clock", "scripts/viz",
-                                   "scripts/recorder"]),
+                                   "scripts/recorder", "scripts/world", "scripts/estimator"]),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -34,6 +34,8 @@ setup(
             "persmon-clock = persmon_planner.nodes.clock_node:main",
             "persmon-viz = persmon_planner.nodes.viz_node:main",
             "persmon-recorder = persmon_planner.nodes.recorder_node:main",
+            "persmon-world = persmon_planner.nodes.world_node:main",
+            "persmon-estimator = persmon_planner.nodes.estimator_node:main",
         ],
     },
 )

@@ -5,6 +5,7 @@ from .schemas import (
                       MESSAGES,
                       SCHEMA_VERSION,
                       Detection,
+                      DetectionReport,
                       Instance,
                       LatencyReport,
                       Limits,
@@ -15,6 +16,8 @@ from .schemas import (
                       RobotWalk,
                       Status,
                       Token,
+                      TruthEvent,
+                      TruthEvents,
                       VertexLatency,
                       Visit,
                       check_tree,
@@ -22,6 +25,6 @@ from .schemas import (
                       parse_any,
 )
 
-__all__ = ["DEFAULT_LIMITS", "MESSAGES", "SCHEMA_VERSION", "Detection", "Instance", "LatencyReport", "Limits",
-           "Message", "MessageError", "Plan", "RobotChain", "RobotWalk", "Status", "Token", "VertexLatency", "Visit",
-           "check_tree", "loads", "parse_any"]
+__all__ = ["DEFAULT_LIMITS", "MESSAGES", "SCHEMA_VERSION", "Detection", "DetectionReport", "Instance",
+           "LatencyReport", "Limits", "Message", "MessageError", "Plan", "RobotChain", "RobotWalk", "Status", "Token",
+           "TruthEvent", "TruthEvents", "VertexLatency", "Visit", "check_tree", "loads", "parse_any"]

@@ -5,7 +5,14 @@ PLAN = "/persmon/plan"
 VISITS = "/persmon/visits"
 LATENCY = "/persmon/latency"
 DETECTIONS = "/persmon/detections"
+DETECTION_REPORTS = "/persmon/detection_reports"  # detection_report, forwarded by the robots
+TRUTH_EVENTS = "/persmon/truth/events"  # truth_events: the simulated world's ground truth, for evaluation
 TOKEN = "/persmon/token"
 STATUS = "/persmon/status"
 PARAMS = "/persmon/params"
 CLOCK = "/clock"
+
+
+def sensed(robot: int) -> str:
+    """Where robot ``robot``'s sensor publishes its ``detection_report`` messages (the world in simulation)."""
+    return f"/robot_{int(robot)}/sensed"

@@ -327,3 +327,61 @@ class GapEstimator:
             self.published_scale = np.where(moved_c, c, pub)
             return True
         return False
+
+
+class OnlineTracker:
+    """Online estimation fed by what the team reports: the visits (positions, arrival times) and the
+    detections (position and first report time of each detected event; persmon_planner.detections).
+
+    With ``durations`` (default) a :class:`GapEstimator`: the gaps between arrivals at j that closed by
+    ``now - lag`` (reports take up to ``lag`` to arrive) with the detections made at the arrival that
+    closed each gap (an event is caught by the first arrival after it appeared, if at all).  Else an
+    :class:`ArrivalEstimator` with the exposure of :func:`visit_exposures` for events appearing in
+    ``(t0, t1]``, ``t1 = now - lag - T`` (T the longest believed duration) and the detections counted by
+    report time (boundary events shift by one window; the totals are the same).  :meth:`update`
+    returns the ``params`` status data (``psi``, and ``duration_scale`` with durations) when the
+    published estimates moved, else None."""
+
+    def __init__(self, inst: Instance, *, rate: float = 1.0, start: float = 0.0, lag: float = 5.0,
+                 strength: float = 50.0, threshold: float = 0.25, durations: bool = True) -> None:
+        from .stochastic.model import StochasticModel
+
+        self.inst, self.rate, self.lag = inst, float(rate), float(lag)
+        self.believed = list(StochasticModel(inst).durations)  # what the robots plan with
+        self.max_duration = max((float(d.support_max) for d in self.believed), default=0.0)
+        self.cut = float(start)
+        self.gap_last = np.full(inst.n, float(start))
+        self.estimator: GapEstimator | ArrivalEstimator = (
+            GapEstimator(inst.psi, self.believed, rate=self.rate, strength=strength, threshold=threshold)
+            if durations else ArrivalEstimator(inst.psi, strength, threshold))
+
+    def update(self, now: float, vert: np.ndarray, arr: np.ndarray, det_vert: np.ndarray,
+               det_time: np.ndarray) -> dict | None:
+        vert, arr = np.asarray(vert, dtype=int), np.asarray(arr, dtype=float)
+        det_vert, det_time = np.asarray(det_vert, dtype=int), np.asarray(det_time, dtype=float)
+        est = self.estimator
+        if isinstance(est, GapEstimator):
+            cut = now - self.lag
+            if cut <= self.cut:
+                return None
+            lo = float(self.gap_last.min())  # nothing older matters
+            recent, drecent = arr > lo, det_time > lo
+            va, aa, dv, dt = vert[recent], arr[recent], det_vert[drecent], det_time[drecent]
+            for j in range(self.inst.n):
+                g, n, self.gap_last[j] = closed_gaps(aa[va == j], dt[dv == j], self.gap_last[j], cut)
+                est.add_gaps(j, g, n)
+        else:
+            cut = now - self.lag - self.max_duration
+            if cut <= self.cut:
+                return None
+            exposure = visit_exposures(self.believed, vert, arr, self.cut, cut, self.rate)
+            m = (det_time > self.cut) & (det_time <= cut)
+            est.observe(np.bincount(det_vert[m], minlength=self.inst.n).astype(float), exposure)
+        self.cut = cut
+        if not est.changed():
+            return None
+        ids = self.inst.ids
+        data: dict = {"psi": {str(ids[k]): float(est.published[k]) for k in range(self.inst.n)}}
+        if isinstance(est, GapEstimator):
+            data["duration_scale"] = {str(ids[k]): float(est.published_scale[k]) for k in range(self.inst.n)}
+        return data
