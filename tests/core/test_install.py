@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder"],
+PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder", "world", "estimator"],
             "persmon_robot": ["robot", "attacker", "base_sim"]}
 CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock", "persmon-viz",
-           "persmon-recorder", "persmon-base-sim"]
+           "persmon-recorder", "persmon-base-sim", "persmon-world", "persmon-estimator"]
 
 
 def _check_prefix(prefix: Path) -> None:
