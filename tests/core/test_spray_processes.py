@@ -1,7 +1,11 @@
 """A running team (``persmon demo --team-key``, every node its own process) sprayed on every topic.
 
 The spray starts once every robot and the monitor hold the plan (a flood during start-up is a
-denial of service at the DDS level, see the README).
+denial of service at the DDS level, see the README), and is paced at 20 messages a wall second per
+topic: a publisher that sends faster than a receiver decodes (about 280 a second per topic for the
+monitor) fills the receiver's KEEP_ALL queue, the team's heartbeats wait behind the garbage and the
+monitor declares false losses; that is flooding, which the README lists as not stopped.  (This
+node's own subscription to the visits also hears its own spray: only the team's visits are replayed.)
 
 While the demo runs, this test publishes on every persmon topic what broke the nodes before
 (numbers too long to convert, nesting past the recursion limit), absurd documents (an instance of
@@ -23,6 +27,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import String
@@ -33,6 +38,8 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import load_instance
 from persmon_planner.plans import evaluate_walk_plan
 from persmon_planner.scenario import default_instance_path
+
+PERIOD = 0.05  # s between spray rounds: every topic 20 hostile messages a (wall) second (see the README)
 
 
 def hostile_documents(ids: list) -> dict[str, list[str]]:
@@ -66,9 +73,6 @@ def hostile_documents(ids: list) -> dict[str, list[str]]:
     return out
 
 
-@pytest.mark.skip(reason="open: under this spray the demo's monitor received none of the robots' visits or "
-                         "heartbeats (only the sprayer's messages, all refused; no node crashed, no error); "
-                         "not yet understood, suspected DDS-level starvation of the team's writers")
 @pytest.mark.timeout(400)
 def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     key = write_key(tmp_path / "team.key")
@@ -87,9 +91,19 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     try:
         pubs = {t: node.create_publisher(String, t, latched_qos() if t in (topics.PLAN, topics.INSTANCE)
                                          else stream_qos()) for t in docs}
-        seen: list[str] = []
-        node.create_subscription(String, topics.VISITS, lambda m: seen.append(m.data), stream_qos())
-        sent = 0
+        seen: list[str] = []  # the team's genuine visits (this node's subscription also hears its own spray)
+        sprayed = set(docs[topics.VISITS])
+        node.create_subscription(String, topics.VISITS,
+                                 lambda m: None if m.data in sprayed else seen.append(m.data), stream_qos())
+        sent = blocked = 0
+
+        def spray(topic: str, doc: str) -> None:  # a full queue (readers slower than the spray) refuses the rest
+            nonlocal sent, blocked
+            try:
+                pubs[topic].publish(String(data=doc))
+                sent += 1
+            except RCLError:
+                blocked += 1
         k = 0
         t_end = time.monotonic() + 350
 
@@ -101,18 +115,18 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
 
         while demo.poll() is None and time.monotonic() < t_end and not team_up():
             time.sleep(0.2)
+        t_round = time.monotonic()
         while demo.poll() is None and time.monotonic() < t_end:
             for t, ds in docs.items():
                 d = ds[k % len(ds)]
                 if len(d) > 10_000 and k % 20:  # the large ones about once a second (see the README on floods)
                     continue
-                pubs[t].publish(String(data=d))
-                sent += 1
+                spray(t, d)
             if seen and k % 5 == 0:  # replay a genuine (signed) visit of the team
-                pubs[topics.VISITS].publish(String(data=seen[(k // 5) % len(seen)]))
-                sent += 1
+                spray(topics.VISITS, seen[(k // 5) % len(seen)])
             k += 1
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.0)
+            time.sleep(max(0.0, t_round + k * PERIOD - time.monotonic()))
     except BaseException:
         demo.send_signal(signal.SIGINT)  # the demo stops its nodes on SIGINT
         demo.wait(timeout=60)
@@ -125,7 +139,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
         rclpy.shutdown(context=ctx)
     stdout = demo.communicate(timeout=60)[0]
     assert demo.returncode == 0, stdout
-    assert sent > 200 and seen, (sent, len(seen))
+    assert sent > 200 and seen, (sent, blocked, len(seen))
     summary = json.loads((out / "summary.json").read_text())
     pred = evaluate_walk_plan(inst, Plan.from_json(summary["plan"]))
     obs = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
