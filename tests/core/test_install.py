@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-PACKAGES = {"persmon_msgs_json": [], "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder", "world", "estimator"],
+PACKAGES = {"persmon_msgs_json": [],
+            "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder", "world", "estimator"],
             "persmon_robot": ["robot", "attacker", "base_sim"]}
 CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock", "persmon-viz",
            "persmon-recorder", "persmon-base-sim", "persmon-world", "persmon-estimator"]
