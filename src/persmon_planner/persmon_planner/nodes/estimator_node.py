@@ -85,7 +85,7 @@ class EstimatorNode(Node):
 
     def on_tick(self) -> None:
         now = now_s(self)
-        if self.tracker is None or now - self.last_update < self.report_period:
+        if self.tracker is None or now - self.last_update < self.report_period - 1e-6:  # clock ns rounding
             return
         self.last_update = now
         dv, dt = self.ledger.detections()
