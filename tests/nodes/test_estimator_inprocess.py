@@ -59,7 +59,7 @@ def test_estimator_publishes_params_from_reports(ros):
                 ros.quiesce()
             led.add_report(inst.idx(r.vertex), r.time, r.event)
         n_rep, n_vis = sum(r.time <= now for r in reports), sum(v.arrive <= now for v in visits)
-        assert ros.spin_until(lambda: len(est.arr) == n_vis and est.ledger.reports == n_rep)
+        assert ros.spin_until(lambda nv=n_vis, nr=n_rep: len(est.arr) == nv and est.ledger.reports == nr)
         assert ros.quiesce()
         ros.step(float(now))
         pv = np.array([inst.idx(v.vertex) for v in visits if v.arrive <= now])
