@@ -57,6 +57,8 @@ def patrol_nodes(
     event_rate: float = 1.0,
     estimate: bool = False,
     monitor_params: dict[str, Any] | None = None,
+    world_params: dict[str, Any] | None = None,
+    estimator_params: dict[str, Any] | None = None,
     motion: str = "ideal",
     base_params: dict[str, Any] | None = None,
     planner_params: dict[str, Any] | None = None,
@@ -64,7 +66,9 @@ def patrol_nodes(
     viz: bool = True,
     record: str = "",
 ) -> list[NodeSpec]:
-    """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
+    """Clock, planner, world, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters
+    (with ``estimate`` also the estimator).  The world (``world_params``: event_seed, change_at, ...) is
+    the simulated truth: events, the robots' sensors, attack outcomes; the rest is the system.
 
     ``motion="base"``: robot k and a ``base_sim`` (``base_params``: speed_cv, stop_rate, stop_mean,
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``.
@@ -74,6 +78,10 @@ def patrol_nodes(
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
     extra = []
+    if estimate:
+        extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
+                              {"event_rate": float(event_rate), "report_period": float(report_period),
+                               **(estimator_params or {})}))
     if viz:
         extra.append(NodeSpec("persmon_planner", "viz", "persmon-viz", "persmon_viz", {"rate": 5.0}))
     if record:
@@ -82,8 +90,8 @@ def patrol_nodes(
     nodes = [
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
-                  # planner, monitor, every robot (and its base), viz and recorder listen to /clock
-                  "wait_for": robots * (2 if base else 1) + 2 + len(extra)}),
+                  # planner, monitor, world, every robot (and its base), estimator, viz and recorder listen to /clock
+                  "wait_for": robots * (2 if base else 1) + 3 + len(extra)}),
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
@@ -105,6 +113,6 @@ def patrol_nodes(
             nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", f"persmon_base_sim_{k}", bp, ns))
     if team_key_file:
         for s_ in nodes + extra:
-            if s_.executable in ("planner", "monitor", "robot", "base_sim", "markers", "viz"):
+            if s_.executable in ("planner", "monitor", "robot", "base_sim", "markers", "viz", "world", "estimator"):
                 s_.parameters["team_key_file"] = str(team_key_file)
     return nodes + extra

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import MessageError, Plan, Status, Token, Visit, topics
+from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Token, Visit, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
@@ -99,6 +99,11 @@ class RobotNode(Node):
             self.base = BaseMotion(self)
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
         subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos())
+        # the robot's sensor (the world node in simulation, a sensor node on a real robot; README "Sensors")
+        self.report_pub = self.create_publisher(String, topics.DETECTION_REPORTS, stream_qos())
+        self.reported = 0
+        self.report_box: deque[DetectionReport] = deque(maxlen=self.outbox_limit)  # until a reader is matched
+        subscribe_json(self, DetectionReport, topics.sensed(self.robot_id), self.on_sensed, stream_qos())
         if self.distributed:
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos())
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
@@ -116,6 +121,20 @@ class RobotNode(Node):
         if self.pending_plan is not None:
             plan, self.pending_plan = self.pending_plan, None
             self.on_plan(plan)
+
+    def on_sensed(self, rep: DetectionReport) -> None:
+        """What this robot's sensor detected: forwarded (signed) to the team on /persmon/detection_reports."""
+        if rep.robot != self.robot_id:
+            raise MessageError(f"robot: a report of robot {rep.robot} on robot {self.robot_id}'s sensor topic")
+        if self.silent():
+            return
+        self.report_box.append(rep)
+        self.flush_reports()
+
+    def flush_reports(self) -> None:
+        while self.report_box and self.report_pub.get_subscription_count() > 0:
+            publish_json(self, self.report_pub, self.report_box.popleft())
+            self.reported += 1
 
     def on_plan(self, plan: Plan) -> None:
         """Take this robot's part of ``plan`` from its ``start_time``.
@@ -290,6 +309,7 @@ class RobotNode(Node):
     def on_tick(self) -> None:
         t = now_s(self)
         self.flush()
+        self.flush_reports()
         if self.fail_at and t >= self.fail_at:
             return  # fallen silent (failure injection)
         self.step_agent(t)

@@ -10,6 +10,7 @@ attacks (``attack`` status; outcome as a ``detection`` of kind ``attack`` on ``/
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -59,7 +60,8 @@ class WorldNode(Node):
         self.early: list[Visit] = []
         self.sensed = 0  # detection reports sent to the robots' sensor topics
         self.last_truth = -float("inf")
-        self.sensor_pubs: dict[int, Any] = {}
+        self.sensor_pubs: dict[int, tuple[Any, deque]] = {}  # robot -> (publisher, reports waiting for a reader)
+        self.heard = 0
         self.truth_pub = self.create_publisher(String, topics.TRUTH_EVENTS, stream_qos())
         self.det_pub = self.create_publisher(String, topics.DETECTIONS, 10)
         self.subs = [
@@ -84,7 +86,23 @@ class WorldNode(Node):
 
     def on_plan(self, plan: Plan) -> None:
         self.plan = plan
+        self.get_logger().info(f"world: plan {plan.plan_id}")
+        for r in plan.robots:  # early, so DDS has matched each robot before its first report
+            self.sensor(r.robot)
         self.maybe_start()
+
+    def sensor(self, robot: int) -> tuple[Any, deque]:
+        """Robot ``robot``'s simulated sensor topic (publisher and the reports not yet sent)."""
+        if robot not in self.sensor_pubs:
+            self.sensor_pubs[robot] = (self.create_publisher(String, topics.sensed(robot), stream_qos()),
+                                       deque(maxlen=100_000))
+        return self.sensor_pubs[robot]
+
+    def flush(self) -> None:
+        """Send waiting reports to each robot whose sensor topic has a reader (before that they would be lost)."""
+        for pub, box in self.sensor_pubs.values():
+            while box and pub.get_subscription_count() > 0:
+                publish_json(self, pub, box.popleft())
 
     def maybe_start(self) -> None:
         """Events start with the first Markov plan (walk plans have none, as in chapter 3)."""
@@ -105,13 +123,11 @@ class WorldNode(Node):
         self.visits.append((pos, v.arrive))
         if self.events is None:
             return
+        box = self.sensor(v.robot)[1]
         for eid in self.events.active(pos, v.arrive):
-            pub = self.sensor_pubs.get(v.robot)
-            if pub is None:
-                pub = self.sensor_pubs[v.robot] = self.create_publisher(String, topics.sensed(v.robot),
-                                                                        stream_qos())
-            publish_json(self, pub, DetectionReport(robot=v.robot, vertex=v.vertex, time=v.arrive, event=eid))
+            box.append(DetectionReport(robot=v.robot, vertex=v.vertex, time=v.arrive, event=eid))
             self.sensed += 1
+        self.flush()
 
     def on_status(self, st: Status) -> None:
         if st.event == "attack":
@@ -160,6 +176,12 @@ class WorldNode(Node):
 
     def on_tick(self) -> None:
         now = now_s(self)
+        self.flush()
+        if self.plan is not None and self.heard < len(self.plan.robots):
+            n = self.count_publishers(topics.VISITS)
+            if n >= len(self.plan.robots):
+                self.heard = n
+                self.get_logger().info(f"world: hears {n} visit publishers")
         if self.change_at > 0 and now >= self.change_at and self.events is not None:
             self.change_at = 0.0  # once
             self.set_true_arrivals((self.inst.psi * self.change_psi).tolist())
