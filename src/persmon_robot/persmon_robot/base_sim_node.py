@@ -28,7 +28,10 @@ namespace, as Nav2's multi-robot bring-up does): a simulated base replaced by a 
 nothing else, a robot killed in a failure test takes only its own base with it, and each base has
 its own random stream (``seed``).  The cost is one more small process per robot.
 
-``engine:=irsim`` (ir-sim kinematics, collisions) is not implemented; asking for it is an error.
+``engine:=irsim`` drives the bases in ir-sim instead (``persmon_robot.irsim_world``: turning,
+acceleration, robots steering around and blocking each other), all robots in one world and so in
+one process (parameter ``robots``; see ``persmon_robot.irsim_fleet``).  ir-sim is an optional
+dependency, imported only for this engine.
 """
 
 from __future__ import annotations
@@ -104,7 +107,8 @@ class BaseSimNode(Node):
     """Parameters: ``robot_id`` and ``namespace`` (default: own namespace, else ``/robot_<k>``),
     ``engine`` (kinematic), ``max_speed`` (length units per sim s; the plan's timeline is at 1),
     ``speed_cv``, ``stop_rate``, ``stop_mean``, ``seed``, ``tick`` (wall s), ``goal_margin``,
-    ``start_vertex`` (id where the base starts before any ``initialpose``; default the first)."""
+    ``start_vertex`` (id where the base starts before any ``initialpose``; default the first);
+    with ``engine:=irsim`` also ``robots`` and the ``irsim_*`` parameters of ``irsim_fleet``."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_base_sim"), **kwargs)
@@ -116,8 +120,8 @@ class BaseSimNode(Node):
             ns = own if own not in ("", "/") else f"/robot_{self.robot_id}"
         self.ns = ns.rstrip("/")
         self.engine = str(self.declare_parameter("engine", "kinematic").value)
-        if self.engine != "kinematic":
-            raise ValueError(f"engine: only 'kinematic' is implemented, got {self.engine!r} (irsim: not yet)")
+        if self.engine not in ("kinematic", "irsim"):
+            raise ValueError(f"engine: 'kinematic' or 'irsim', got {self.engine!r}")
         self.max_speed = float(self.declare_parameter("max_speed", 1.0).value)
         if not (self.max_speed > 0 and math.isfinite(self.max_speed)):
             raise ValueError(f"max_speed: must be a finite number > 0, got {self.max_speed}")
@@ -141,10 +145,17 @@ class BaseSimNode(Node):
         self.last_pub = -math.inf
         self.goals = 0
         self.rejected = 0
-        self.odom_pub = self.create_publisher(Odometry, f"{self.ns}/odom", 50)
+        self.box: tuple[np.ndarray, np.ndarray] | None = None
         self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
-        self.create_subscription(PoseStamped, f"{self.ns}/goal_pose", self.on_goal, 10)
-        self.create_subscription(PoseWithCovarianceStamped, f"{self.ns}/initialpose", self.on_initial_pose, 10)
+        self.fleet = None
+        if self.engine == "irsim":
+            from .irsim_fleet import IrsimFleet
+
+            self.fleet = IrsimFleet(self, int(self.declare_parameter("robots", 0).value))
+        else:
+            self.odom_pub = self.create_publisher(Odometry, f"{self.ns}/odom", 50)
+            self.create_subscription(PoseStamped, f"{self.ns}/goal_pose", self.on_goal, 10)
+            self.create_subscription(PoseWithCovarianceStamped, f"{self.ns}/initialpose", self.on_initial_pose, 10)
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -159,6 +170,8 @@ class BaseSimNode(Node):
         diag = float(np.hypot(*(hi - lo)))
         margin = self.goal_margin if self.goal_margin >= 0 else max(10.0, diag / 2)
         self.box = (lo - margin, hi + margin)
+        if self.fleet is not None:
+            self.fleet.on_instance(self.inst)
 
     def vertex_at(self, p: np.ndarray) -> int | None:
         if self.xy is None:
@@ -186,11 +199,24 @@ class BaseSimNode(Node):
         return dist
 
     # ------------------------------------------------------------------ messages
-    def reject(self, why: str, t: float) -> None:
+    def reject(self, why: str, t: float, robot: int | None = None, ns: str | None = None) -> None:
         self.rejected += 1
-        self.get_logger().warning(f"base {self.ns}: goal rejected: {why}")
+        self.get_logger().warning(f"base {ns or self.ns}: goal rejected: {why}")
         publish_json(self, self.status_pub, Status(event="base_goal_rejected", time=max(t, 0.0),
-                                                   data={"robot": self.robot_id, "reason": why}))
+                                                   data={"robot": self.robot_id if robot is None else robot,
+                                                         "reason": why}))
+
+    def goal_problem(self, msg: PoseStamped) -> str:
+        """Why a goal is refused ('' if it is not): non-finite, another frame, far outside the graph."""
+        p = msg.pose.position
+        if not (math.isfinite(p.x) and math.isfinite(p.y)):
+            return f"non-finite position ({p.x}, {p.y})"
+        if msg.header.frame_id not in ("map", ""):
+            return f"frame {msg.header.frame_id!r}: only 'map' is known"
+        goal = np.array([p.x, p.y], dtype=float)
+        if self.box is not None and (np.any(goal < self.box[0]) or np.any(goal > self.box[1])):
+            return f"({p.x:g}, {p.y:g}) is far outside the graph"
+        return ""
 
     def on_initial_pose(self, msg: PoseWithCovarianceStamped) -> None:
         p = msg.pose.pose.position
@@ -221,16 +247,11 @@ class BaseSimNode(Node):
     def on_goal(self, msg: PoseStamped) -> None:
         t = now_s(self)
         p = msg.pose.position
-        if not (math.isfinite(p.x) and math.isfinite(p.y)):
-            self.reject(f"non-finite position ({p.x}, {p.y})", t)
-            return
-        if msg.header.frame_id not in ("map", ""):
-            self.reject(f"frame {msg.header.frame_id!r}: only 'map' is known", t)
+        why = self.goal_problem(msg)
+        if why:
+            self.reject(why, t)
             return
         goal = np.array([p.x, p.y], dtype=float)
-        if self.xy is not None and (np.any(goal < self.box[0]) or np.any(goal > self.box[1])):
-            self.reject(f"({p.x:g}, {p.y:g}) is far outside the graph", t)
-            return
         stamp = stamp_s(msg.header.stamp)
         if self.trav is not None and t < self.trav.t_end:  # pre-empt: start from where it is now
             start = t
@@ -281,6 +302,9 @@ class BaseSimNode(Node):
         self.last_pub = t
 
     def on_tick(self) -> None:
+        if self.fleet is not None:
+            self.fleet.on_tick()
+            return
         self.advance(now_s(self))
 
     def advance(self, t: float) -> None:

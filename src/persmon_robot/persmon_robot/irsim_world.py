@@ -1,0 +1,206 @@
+"""The robot bases of a patrol in one ir-sim world (no ROS): ``base_sim``'s ``engine:=irsim``.
+
+ir-sim (MIT; PyPI ``ir-sim``, import ``irsim``) is a 2D robot simulator.  Here every robot is a
+circle of radius ``radius`` with differential-drive (``diff``: it must turn towards its goal, at
+most ``max_turn`` rad/s) or omnidirectional (``omni``) kinematics, its speed limited to the
+traversal's speed and its changes of speed to ``accel`` per s (``turn_accel`` for turning), so it
+accelerates out of a vertex and turns where the walk bends.  The behaviour ``rvo`` (reciprocal
+velocity obstacles, ir-sim's own) steers around the other robots, so two robots meeting on an edge
+pass each other and a robot arriving at a vertex another one holds waits beside it or is slowed
+until it can get in (``dash`` drives straight, and robots then block each other head-on until
+one is given another goal).  ``collision_mode`` is ir-sim's (``contact``: overlapping robots push
+each other, nothing freezes; ``stop``: colliding robots stop; ``unobstructed``: no collisions).
+
+A goal is reached within ``goal_tolerance``; the robot then rests (no goal).  Travel-time noise is
+applied as in the kinematic engine where it can be: each goal's speed limit is ``max_speed / X``,
+X log-normal with mean 1 and CV ``speed_cv``, and while moving the robot halts at the events of a
+Poisson process of ``stop_rate`` per sim s of moving, for Exp(mean ``stop_mean``) sim s each.  The
+time a traversal takes is then ``length X / max_speed`` plus the halts plus what turning,
+accelerating and the other robots add.
+
+ir-sim is optional: :func:`import_irsim` imports it on first use and raises an ImportError naming
+the ``engine`` parameter when it is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from persmon_planner.latency.robustness import NoiseModel
+
+KINEMATICS = ("diff", "omni")
+BEHAVIORS = ("rvo", "dash")
+COLLISION_MODES = ("contact", "stop", "unobstructed")
+
+
+def import_irsim() -> Any:
+    """The ``irsim`` module, or an ImportError that says which parameter needs it and how to get it."""
+    try:
+        # ir-sim prints its search for an interactive matplotlib backend on import
+        with contextlib.redirect_stdout(io.StringIO()):
+            import irsim
+    except ImportError as exc:
+        raise ImportError("engine: 'irsim' needs the ir-sim package (pip install ir-sim; it imports as irsim), "
+                          f"which is not installed here ({exc}); engine:=kinematic needs nothing more") from exc
+    return irsim
+
+
+@dataclass(frozen=True)
+class IrsimConfig:
+    """ir-sim settings (see the module docstring); lengths in the instance's units, times in sim s."""
+
+    kinematics: str = "diff"
+    behavior: str = "rvo"
+    collision_mode: str = "contact"
+    radius: float = 0.3
+    max_turn: float = 2.0
+    accel: float = 1.0
+    turn_accel: float = 4.0
+    step_time: float = 0.1
+    goal_tolerance: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("kinematics", KINEMATICS), ("behavior", BEHAVIORS),
+                              ("collision_mode", COLLISION_MODES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"irsim_{name}: one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        for name in ("radius", "max_turn", "accel", "turn_accel", "step_time", "goal_tolerance"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"irsim_{name}: must be a finite number > 0, got {v!r}")
+
+
+class IrsimWorld:
+    """``starts`` (N x 3: x, y, heading) robots in one headless ir-sim world around ``bounds``
+    ((lo_x, lo_y), (hi_x, hi_y)); ``max_speed`` in units per sim s; ``t`` is the world's time."""
+
+    def __init__(self, starts: np.ndarray, max_speed: float, cfg: IrsimConfig = IrsimConfig(), *,
+                 noise: NoiseModel | None = None, seed: int = 0,
+                 bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        irsim = import_irsim()
+        starts = np.asarray(starts, dtype=float).reshape(-1, 3)
+        if not (math.isfinite(max_speed) and max_speed > 0):
+            raise ValueError(f"max_speed: must be a finite number > 0, got {max_speed}")
+        self.cfg, self.max_speed, self.noise = cfg, float(max_speed), noise or NoiseModel()
+        self.rng = np.random.default_rng(seed)
+        n = len(starts)
+        lo, hi = (starts[:, :2].min(0), starts[:, :2].max(0)) if bounds is None else map(np.asarray, bounds)
+        pad = 5.0 + 4 * cfg.radius
+        size = np.maximum(hi - lo, 1.0) + 2 * pad
+        turn = cfg.max_turn if cfg.kinematics == "diff" else self.max_speed
+        world = {"height": float(size[1]), "width": float(size[0]), "offset": [float(lo[0] - pad), float(lo[1] - pad)],
+                 "step_time": float(cfg.step_time), "sample_time": float(cfg.step_time),
+                 "collision_mode": cfg.collision_mode, "control_mode": "auto"}
+        beh: dict[str, Any] = {"name": cfg.behavior}
+        if cfg.behavior == "rvo":  # its own speed bounds; the robot's limits clip it afterwards
+            beh.update(vxmax=self.max_speed, vymax=self.max_speed, acce=cfg.accel, neighbor_threshold=6 * cfg.radius)
+        robot = {"number": n, "distribution": {"name": "manual"}, "kinematics": {"name": cfg.kinematics},
+                 "shape": [{"name": "circle", "radius": float(cfg.radius)}],
+                 "state": [[float(x), float(y), float(h)] for x, y, h in starts],
+                 "vel_max": [self.max_speed, float(turn)], "vel_min": [-self.max_speed, -float(turn)],
+                 "acce": [float(cfg.accel), float(cfg.turn_accel if cfg.kinematics == "diff" else cfg.accel)],
+                 "goal_threshold": float(cfg.goal_tolerance), "behavior": [beh]}
+        with tempfile.TemporaryDirectory(prefix="persmon_irsim_") as tmp:
+            path = Path(tmp) / "world.yaml"
+            path.write_text(yaml.safe_dump({"world": world, "robot": [robot]}))
+            with contextlib.redirect_stdout(io.StringIO()):
+                self.env = irsim.make(str(path), headless=True, log_level="ERROR", seed=int(seed))
+        self.robots = list(self.env.robot_list)
+        if len(self.robots) != n:
+            raise RuntimeError(f"ir-sim made {len(self.robots)} robots, asked for {n}")
+        self.v_full = np.array([[self.max_speed], [float(turn)]])
+        self.goal: list[np.ndarray | None] = [None] * n
+        self.speed = np.full(n, self.max_speed)  # this traversal's speed limit
+        self.halt_until = np.full(n, -math.inf)
+        self.next_halt = np.full(n, math.inf)  # moving time left until the next halt
+        self.t = 0.0
+        for k in range(n):
+            self.robots[k].set_goal(None)
+            self._limit(k, 0.0)
+
+    @property
+    def n(self) -> int:
+        return len(self.robots)
+
+    def _limit(self, k: int, speed: float) -> None:
+        r = self.robots[k]
+        f = speed / self.max_speed
+        r.vel_max = self.v_full * f
+        r.vel_min = -self.v_full * f
+
+    def place(self, k: int, x: float, y: float, heading: float) -> None:
+        """Put robot ``k`` at rest at ``(x, y)`` facing ``heading`` (``initialpose``)."""
+        self.robots[k].set_state([float(x), float(y), float(heading)])
+        self.robots[k].set_goal(None)
+        self.goal[k] = None
+        self._limit(k, 0.0)
+
+    def set_goal(self, k: int, x: float, y: float, heading: float = 0.0) -> None:
+        """Send robot ``k`` to ``(x, y)``, drawing this traversal's speed (and its first halt)."""
+        speed = self.max_speed
+        if self.noise.speed_cv > 0:
+            mu, sigma = self.noise.lognormal
+            speed /= float(self.rng.lognormal(mu, sigma))
+        self.speed[k] = speed
+        self.goal[k] = np.array([float(x), float(y)])
+        self.robots[k].set_goal([float(x), float(y), float(heading)])
+        nm = self.noise
+        halts = nm.stop_rate > 0 and nm.stop_mean > 0
+        self.next_halt[k] = self.rng.exponential(1 / nm.stop_rate) if halts else math.inf
+        if self.t >= self.halt_until[k]:
+            self._limit(k, speed)
+
+    def pose(self, k: int) -> tuple[float, float, float]:
+        s = self.robots[k].state.ravel()
+        return float(s[0]), float(s[1]), float(s[2])
+
+    def linear_speed(self, k: int) -> float:
+        v = np.asarray(self.robots[k].velocity, dtype=float).ravel()
+        return float(abs(v[0])) if self.cfg.kinematics == "diff" else float(np.hypot(v[0], v[1]))
+
+    def distance_to_goal(self, k: int) -> float:
+        g = self.goal[k]
+        if g is None:
+            return 0.0
+        x, y, _ = self.pose(k)
+        return float(math.hypot(x - g[0], y - g[1]))
+
+    def step(self) -> list[int]:
+        """One ir-sim step of ``step_time``; returns the robots that reached their goal in it."""
+        dt = self.cfg.step_time
+        for k in range(self.n):
+            if self.goal[k] is None:
+                continue
+            if self.t >= self.halt_until[k] and self.halt_until[k] > -math.inf:
+                self.halt_until[k] = -math.inf
+                self._limit(k, self.speed[k])
+            if self.halt_until[k] == -math.inf:
+                self.next_halt[k] -= dt
+                if self.next_halt[k] <= 0:  # a halt: no motion for Exp(stop_mean)
+                    self.halt_until[k] = self.t + float(self.rng.exponential(self.noise.stop_mean))
+                    self.next_halt[k] = float(self.rng.exponential(1 / self.noise.stop_rate))
+                    self._limit(k, 0.0)
+        self.env.step()
+        self.t += dt
+        arrived = []
+        for k in range(self.n):
+            if self.goal[k] is not None and self.distance_to_goal(k) <= self.cfg.goal_tolerance:
+                self.robots[k].set_goal(None)
+                self.goal[k] = None
+                self.halt_until[k] = -math.inf
+                self._limit(k, 0.0)
+                arrived.append(k)
+        return arrived
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception), contextlib.redirect_stdout(io.StringIO()):
+            self.env.end(0)
