@@ -91,3 +91,19 @@ def test_irsim_bases_reach_their_vertices_in_order_and_keep_the_schedule(ros):
     # the base really is ir-sim's: it sits within the tolerance of a corner or is on its way
     x, y, _ = w.pose(0)
     assert -1.0 <= x <= 21.0 and -1.0 <= y <= 21.0
+
+
+def test_scenario_with_irsim_runs_one_base_sim_for_all_robots():
+    from persmon_planner.scenario import patrol_nodes
+
+    specs = patrol_nodes(robots=3, motion="base", base_params={"engine": "irsim", "speed_cv": 0.1})
+    bases = [s for s in specs if s.executable == "base_sim"]
+    assert len(bases) == 1 and bases[0].namespace == "" and bases[0].parameters["robots"] == 3
+    assert bases[0].parameters["engine"] == "irsim" and bases[0].parameters["speed_cv"] == 0.1
+    robots = [s for s in specs if s.executable == "robot"]
+    assert [s.namespace for s in robots] == ["robot_0", "robot_1", "robot_2"]
+    clock = next(s for s in specs if s.executable == "clock")
+    assert clock.parameters["wait_for"] == len(specs) - 1  # every node but the clock listens to /clock
+    kin = patrol_nodes(robots=3, motion="base", base_params={"speed_cv": 0.1})
+    assert sum(s.executable == "base_sim" for s in kin) == 3
+    assert next(s for s in kin if s.executable == "clock").parameters["wait_for"] == len(kin) - 1

@@ -4,6 +4,7 @@ On a full ROS 2 install.
 
 ``motion:=base speed_cv:=0.2 [stop_rate:=R stop_mean:=M]``: each robot drives a ``base_sim``; robot k
 and its base run in namespace ``robot_<k>`` (``/robot_<k>/goal_pose``, ``/robot_<k>/odom``).
+``engine:=irsim`` (needs ir-sim): one ``base_sim`` drives every robot's base in one ir-sim world.
 
 The node list comes from ``persmon_planner.scenario.patrol_nodes`` (shared with ``persmon demo``).
 ``viz:=true`` (default) starts the markers node; ``record:=true`` also records a rosbag2 bag (MCAP)
@@ -21,7 +22,8 @@ from persmon_planner.scenario import patrol_nodes
 
 ARGS = {"robots": "3", "instance": "", "kind": "walks", "algorithm": "", "objective": "random", "seed": "0",
         "speed": "20.0", "stop_at": "0.0", "output_dir": "", "motion": "ideal", "speed_cv": "0.0",
-        "stop_rate": "0.0", "stop_mean": "0.0", "max_speed": "1.0", "viz": "true", "record": "false", "bag": ""}
+        "stop_rate": "0.0", "stop_mean": "0.0", "max_speed": "1.0", "engine": "kinematic",
+        "viz": "true", "record": "false", "bag": ""}
 
 
 def _nodes(context, *args, **kwargs):
@@ -32,7 +34,8 @@ def _nodes(context, *args, **kwargs):
     specs = patrol_nodes(robots=int(a["robots"]), instance=a["instance"], kind=a["kind"], algorithm=a["algorithm"],
                          objective=a["objective"], seed=int(a["seed"]), speed=float(a["speed"]),
                          stop_at=float(a["stop_at"]), output_dir=a["output_dir"], motion=a["motion"],
-                         base_params={k: float(a[k]) for k in ("speed_cv", "stop_rate", "stop_mean", "max_speed")},
+                         base_params={**{k: float(a[k]) for k in ("speed_cv", "stop_rate", "stop_mean", "max_speed")},
+                                      "engine": a["engine"]},
                          viz=a["viz"].lower() in ("true", "1", "yes"), record=record)
     return [Node(package=s.package, executable=s.executable, name=s.name, namespace=s.namespace or None,
                  parameters=[s.parameters], output="screen") for s in specs]

@@ -66,6 +66,10 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     b.add_argument("--speed-cv", type=float, default=0.0, metavar="CV", help="base: CV of each edge's travel time")
     b.add_argument("--stop-rate", type=float, default=0.0, metavar="R", help="base: halts per sim s while moving")
     b.add_argument("--stop-mean", type=float, default=0.0, metavar="M", help="base: mean halt, sim s")
+    b.add_argument("--engine", default="kinematic", choices=["kinematic", "irsim"],
+                   help="base simulator: kinematic (the exact noise model, one process per robot) or irsim "
+                        "(ir-sim: turning, acceleration, robots steering around each other; one process, "
+                        "needs pip install ir-sim; at most ~30x real time)")
     b.add_argument("--risk", type=float, default=0.0, metavar="EPS",
                    help="plan for violation probability <= EPS at every vertex under the noise above")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
@@ -478,6 +482,13 @@ def run_demo(args: argparse.Namespace) -> int:
     args.algorithm = args.algorithm or "orienteering-greedy"
     if args.motion == "ideal" and (args.speed_cv or args.stop_rate or args.stop_mean):
         raise ValueError("--speed-cv/--stop-rate/--stop-mean: only with --motion base")
+    if args.motion == "ideal" and args.engine != "kinematic":
+        raise ValueError("--engine: only with --motion base")
+    if args.engine == "irsim":  # a clear error now rather than a base_sim process dying at start-up
+        import importlib.util
+
+        if importlib.util.find_spec("irsim") is None:
+            raise ValueError("--engine irsim: needs the ir-sim package (pip install ir-sim), which is not installed")
     noise = NoiseModel(args.speed_cv, args.stop_rate, args.stop_mean)
     planner_params = {}
     out = Path(args.out)
@@ -503,7 +514,8 @@ def run_demo(args: argparse.Namespace) -> int:
     else:
         duration = max(600.0, 3 * pattern_period(inst, pre_walks))
     out = Path(args.out)
-    base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
+    base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean,
+                   "engine": args.engine}
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
                          report_period=duration / (100 if args.lose_robot is not None else 20),
@@ -514,7 +526,8 @@ def run_demo(args: argparse.Namespace) -> int:
                          record=prepare_record(args, out), viz=want_viz(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed:g}x, motion {args.motion}"
-          + (f" (speed_cv {noise.speed_cv:g}, stop_rate {noise.stop_rate:g}, stop_mean {noise.stop_mean:g})"
+          + (f" (engine {args.engine}, speed_cv {noise.speed_cv:g}, stop_rate {noise.stop_rate:g}, "
+             f"stop_mean {noise.stop_mean:g})"
              if args.motion == "base" else "") + f"; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)
     if summary is None:

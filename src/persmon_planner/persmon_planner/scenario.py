@@ -67,12 +67,14 @@ def patrol_nodes(
     """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
 
     ``motion="base"``: robot k and a ``base_sim`` (``base_params``: speed_cv, stop_rate, stop_mean,
-    max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``.
+    max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``;
+    with ``base_params["engine"] == "irsim"`` one ``base_sim`` in the root namespace serves every robot.
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
     ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
+    irsim = base and (base_params or {}).get("engine") == "irsim"  # one base_sim for all robots
     extra = []
     if viz:
         extra.append(NodeSpec("persmon_planner", "viz", "persmon-viz", "persmon_viz", {"rate": 5.0}))
@@ -83,7 +85,7 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, every robot (and its base), viz and recorder listen to /clock
-                  "wait_for": robots * (2 if base else 1) + 2 + len(extra)}),
+                  "wait_for": robots * (2 if base and not irsim else 1) + (1 if irsim else 0) + 2 + len(extra)}),
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
@@ -100,9 +102,12 @@ def patrol_nodes(
         params.update((robot_params or {}).get(k, {}))
         ns = f"robot_{k}" if base else ""
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))
-        if base:
+        if base and not irsim:
             bp = {"robot_id": k, "seed": int(seed) * 100 + k, "engine": "kinematic", **(base_params or {})}
             nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", f"persmon_base_sim_{k}", bp, ns))
+    if irsim:  # robots block each other only in one world: one process serves /robot_0 .. /robot_<n-1>
+        bp = {"seed": int(seed) * 100, **(base_params or {}), "robots": int(robots)}
+        nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", "persmon_base_sim", bp, ""))
     if team_key_file:
         for s_ in nodes + extra:
             if s_.executable in ("planner", "monitor", "robot", "base_sim", "markers", "viz"):
