@@ -26,8 +26,9 @@ QOS_FIELDS = {"history", "depth", "reliability", "durability", "deadline", "life
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rec") / "demo"
-    p = subprocess.run([str(EXE), "demo", "--record", "--speed", "100", "--duration", "600", "--out", str(out)],
-                       capture_output=True, text=True, timeout=300)
+    # base motion: the bag then also holds the bases' standard odom / goal_pose traffic
+    p = subprocess.run([str(EXE), "demo", "--record", "--motion", "base", "--speed-cv", "0.1", "--speed", "60",
+                        "--duration", "600", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "recorded" in p.stdout and "ros2 bag info" in p.stdout, p.stdout
     return out
@@ -87,6 +88,35 @@ def test_mcap_file_read_raw(run):
     rows = list(csv.DictReader(open(run / "visits.csv")))
     key = lambda d: (float(d["arrive"]), int(d["robot"]), str(d["vertex"]))  # noqa: E731
     assert sorted(map(key, visits)) == sorted(map(key, rows))
+
+
+def test_bases_talk_standard_messages_on_robot_topics(run):
+    """What ``ros2 topic echo /robot_0/odom`` and ``/robot_0/goal_pose`` show during a run, as the
+    recorder (another process) received it over DDS: nav_msgs/Odometry and geometry_msgs/PoseStamped
+    in frame map at the vertices' positions, every field of the standard types decoded."""
+    from rosbags.highlevel import AnyReader
+
+    inst = load_instance(default_instance_path())
+    xy = np.c_[[v.x for v in inst.vertices], [v.y for v in inst.vertices]]
+    odom, goals = [], []
+    with AnyReader([run / "bag"]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types["/robot_0/odom"] == "nav_msgs/msg/Odometry"
+        assert types["/robot_0/goal_pose"] == "geometry_msgs/msg/PoseStamped"
+        conns = [c for c in reader.connections if c.topic in ("/robot_0/odom", "/robot_0/goal_pose")]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            (odom if conn.topic.endswith("odom") else goals).append(msg)
+    assert len(odom) > 50 and len(goals) > 5
+    for g in goals:
+        assert g.header.frame_id == "map"
+        p, q = g.pose.position, g.pose.orientation
+        assert np.hypot(*(xy - [p.x, p.y]).T).min() < 1e-6  # a vertex of the instance
+        assert q.x == 0 and q.y == 0 and abs(q.z ** 2 + q.w ** 2 - 1) < 1e-9  # a yaw, unit quaternion
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in odom]
+    assert all(m.header.frame_id == "odom" and m.child_frame_id == "base_link" for m in odom)
+    assert all(np.isfinite([m.pose.pose.position.x, m.pose.pose.position.y]).all() for m in odom)
+    assert 0 <= min(stamps) and 300 < max(stamps) <= 600 + 1e-9  # stamped in simulated time (of a 600 s run)
 
 
 def test_evaluate_bag_equals_the_live_monitor(run):

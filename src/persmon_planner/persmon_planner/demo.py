@@ -92,8 +92,10 @@ def _env() -> dict[str, str]:
 
 def wait_ready(out: Path, specs, timeout: float) -> bool:
     """Wait until every robot and the monitor have logged that they hold the first plan, and the
-    monitor that it has matched every robot's visit publisher (a visit sent before that is lost)."""
-    keys = {"robot": ("plan 0 from",), "monitor": ("monitor: plan 0", "monitor: hears "), "recorder": ("recording ",)}
+    monitor and the recorder that they have matched every robot's visit publisher (a visit sent
+    before that is lost to them)."""
+    keys = {"robot": ("plan 0 from",), "monitor": ("monitor: plan 0", "monitor: hears "),
+            "recorder": ("recording ", "recorder: hears ")}
     need = {s.name: keys[s.executable] for s in specs if s.executable in keys}
     end = time.monotonic() + timeout
     while time.monotonic() < end:

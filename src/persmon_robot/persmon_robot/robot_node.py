@@ -48,7 +48,8 @@ class RobotNode(Node):
     ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
     through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion).
     ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
-    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` has been matched yet."""
+    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` has been matched yet;
+    ``visit_readers``: how many readers to wait for before the first visit (2 with a recorder)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -90,6 +91,7 @@ class RobotNode(Node):
         self.outbox: deque[String] = deque()
         self.outbox_limit = int(self.declare_parameter("outbox_limit", 100_000).value)
         self.had_reader = False
+        self.visit_readers = max(1, int(self.declare_parameter("visit_readers", 1).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.base = None
@@ -267,7 +269,7 @@ class RobotNode(Node):
         from rclpy._rclpy_pybind11 import RCLError
 
         if self.outbox and not self.had_reader:
-            if self.visit_pub.get_subscription_count() == 0:
+            if self.visit_pub.get_subscription_count() < self.visit_readers:
                 while len(self.outbox) > self.outbox_limit:
                     self.outbox.popleft()
                     self.get_logger().warning(f"robot {self.robot_id}: no reader of {topics.VISITS}; "

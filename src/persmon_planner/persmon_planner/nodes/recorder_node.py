@@ -1,5 +1,6 @@
 """recorder: writes a rosbag2 bag in MCAP format of every persmon topic, ``/clock``, the markers
-and the robots' poses (``ros2 bag record`` without a ROS install of rosbag2).
+and the robots' poses (and with ``motion:=base`` their ``odom`` and ``goal_pose``) (``ros2 bag
+record`` without a ROS install of rosbag2).
 
 It looks for new topics every half wall second and subscribes to each one that matches
 ``topics`` (a regular expression), taking the messages as serialized CDR (``raw``), so any
@@ -23,7 +24,7 @@ from persmon_msgs_json import topics
 
 from .common import log_at_shutdown, spin_node
 
-DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/(pose|odom))$"
+DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/(pose|odom|goal_pose))$"
 LATCHED = {topics.INSTANCE, topics.PLAN}
 STRING = "std_msgs/msg/String"
 #: topics subscribed at start (so the first messages are not lost to discovery), with their types
@@ -77,6 +78,7 @@ class RecorderNode(Node):
         self.output = str(self.declare_parameter("output", "").value)
         self.pattern = re.compile(str(self.declare_parameter("topics", DEFAULT_TOPICS).value))
         robots = int(self.declare_parameter("robots", 0).value)
+        self.robots, self.heard = robots, False
         if not self.output:
             raise ValueError("output: the bag directory to write is required")
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -97,7 +99,11 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording {self.pattern.pattern} to {self.output}")
 
     def discover(self) -> None:
-        """Subscribe to every matching topic not yet recorded."""
+        """Subscribe to every matching topic not yet recorded; log once every robot's visit
+        publisher is known (the demo starts the clock after that: a visit sent before is lost)."""
+        if not self.heard and (n := self.count_publishers(topics.VISITS)) >= self.robots:
+            self.heard = True
+            self.get_logger().info(f"recorder: hears {n} visit publishers")
         for name, types in self.get_topic_names_and_types():
             if name in self.conns or not self.pattern.match(name) or not types:
                 continue
