@@ -154,3 +154,9 @@ class RosHarness:
 def visits_drained(robots, monitor) -> Callable[[], bool]:
     """A ``settle`` condition: every robot's outbox is empty and the monitor has every visit sent."""
     return lambda: all(not r.outbox for r in robots) and len(monitor.tracker) == sum(r.sent for r in robots)
+
+
+def reports_drained(robots, world, monitor) -> Callable[[], bool]:
+    """A ``settle`` condition: every detection the world sensed for a robot was forwarded and reached the monitor."""
+    return lambda: (all(not r.report_box for r in robots) and world.sensed == sum(r.reported for r in robots)
+                    == monitor.ledger.reports)

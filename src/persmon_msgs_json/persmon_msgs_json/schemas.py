@@ -535,6 +535,11 @@ class TruthEvents(Message):
     rate: float = 1.0
     events: list[TruthEvent] = field(default_factory=list)
 
+    def body(self) -> dict[str, Any]:  # asdict's deep copy is slow for tens of thousands of events
+        return {"since": self.since, "time": self.time, "rate": self.rate,
+                "events": [{"id": e.id, "vertex": e.vertex, "start": e.start, "duration": e.duration}
+                           for e in self.events]}
+
     @classmethod
     def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
         ev = d.get("events")

@@ -119,3 +119,78 @@ def recovery_stats(inst, plan, tracker: LatencyTracker, recovery: dict[str, Any]
                observed={str(inst.ids[k]): num(mx[k]) for k in range(inst.n)},
                every_vertex_visited_after=bool(visited_after.all()))
     return rec
+
+
+def predicted_objective(inst, plan) -> dict[str, float]:
+    """f, f2, f3 and the total reward the library predicts for a Markov plan (eq. 4.3, chapter 4.8)."""
+    from .plans import plan_to_chains
+    from .stochastic.api import MarkovPolicy, evaluate_markov
+
+    ev = evaluate_markov(inst, [MarkovPolicy(v, P) for v, P in plan_to_chains(inst, plan).values()])
+    return {"f": ev["expected_reward"], "f2": ev["f2"], "f3": ev["f3"], "total_reward": ev["total_reward"]}
+
+
+def recovery_record(inst, plan) -> dict[str, Any]:
+    """What a re-plan (plan id > 0) is measured against: its robots and, for walks, the predicted latency."""
+    from .plans import evaluate_walk_plan
+
+    rec: dict[str, Any] = {"plan_id": plan.plan_id, "start_time": plan.start_time,
+                           "robots": sorted(r.robot for r in plan.robots)}
+    if plan.kind == "walks":
+        pred = evaluate_walk_plan(inst, plan)
+        rec.update(predicted_max_latency=pred["max_latency"], predicted=pred["latency"])
+    return rec
+
+
+def believed_instance(inst, data: dict[str, Any]):
+    """``inst`` with the estimates of a ``params`` status (``psi``, ``duration_scale`` by vertex id);
+    MessageError naming the field on a bad id or value."""
+    import math
+
+    from persmon_msgs_json import MessageError
+
+    from .online import with_arrivals, with_duration_scales
+
+    psi, scale = inst.psi.copy(), np.ones(inst.n)
+    for key, arr in (("psi", psi), ("duration_scale", scale)):
+        vals = data.get(key) or {}
+        if not isinstance(vals, dict):
+            raise MessageError(f"data.{key}: expected an object")
+        for vid, x in vals.items():
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x < 0 \
+                    or (key == "duration_scale" and x == 0):
+                raise MessageError(f"data.{key}.{vid}: expected a finite number >= 0 (> 0 for a scale)")
+            arr[inst.idx(vid)] = float(x)
+    return with_duration_scales(with_arrivals(inst, psi), scale)
+
+
+def write_visits_csv(path, inst, tracker: LatencyTracker) -> None:
+    """Every visit in arrival order: robot, vertex id, arrive, depart, plan_id."""
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["robot", "vertex", "arrive", "depart", "plan_id"])
+        for k in np.argsort(np.asarray(tracker.arrive), kind="stable"):
+            w.writerow([tracker.robot[k], inst.ids[tracker.vertex[k]], tracker.arrive[k], tracker.depart[k],
+                        tracker.plan[k]])
+
+
+class EndHold:
+    """The run's end (``stop_at`` sim s; 0 = none): :meth:`due` is True once, when simulated time has stood
+    there for ``hold`` wall s (the last visits in), so the final report goes out while rclpy can publish."""
+
+    def __init__(self, stop_at: float, hold: float) -> None:
+        self.stop_at, self.hold = float(stop_at), float(hold)
+        self.since: float | None = None  # steady time at which sim time first reached stop_at
+        self.sent = False
+
+    def due(self, now: float) -> bool:
+        import time
+
+        if self.stop_at <= 0 or now < self.stop_at or self.sent:
+            return False
+        t_wall = time.monotonic()
+        self.since = t_wall if self.since is None else self.since
+        self.sent = t_wall - self.since >= self.hold
+        return self.sent

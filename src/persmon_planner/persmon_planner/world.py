@@ -2,7 +2,7 @@
 
 :class:`EventWorld` owns the truth of thesis 4.2.  Events at vertex j form a Poisson process of rate
 ``rate * psi_j`` with durations ``L ~ g_j`` (:func:`~persmon_planner.stochastic.simulate.generate_events`),
-generated lazily and in time order, each with an integer id.  A robot arriving at j at time a detects
+generated lazily in blocks and in time order, each with an integer id.  A robot arriving at j at time a detects
 the events active there, ``start <= a <= start + L`` (:meth:`EventWorld.active`): so an event is
 detected iff some robot arrives within ``[t, t + L]``, the detection rule of eq. 4.3 that the
 monitor's f estimate and the planner's f assume.  ``set_true_arrivals`` / ``set_true_durations`` change
@@ -25,12 +25,13 @@ from .instance.model import Instance
 class EventWorld:
     """Events of the instance ``inst`` from ``start`` on (``rate`` per unit psi per second, ``seed``)."""
 
-    def __init__(self, inst: Instance, rate: float = 1.0, seed: int = 0, start: float = 0.0) -> None:
+    def __init__(self, inst: Instance, rate: float = 1.0, seed: int = 0, start: float = 0.0,
+                 block: float = 10.0) -> None:
         from .stochastic.model import StochasticModel
 
         if not (np.isfinite(rate) and rate >= 0):
             raise ValueError(f"event_rate: expected a finite number >= 0, got {rate!r}")
-        self.inst, self.rate, self.start = inst, float(rate), float(start)
+        self.inst, self.rate, self.start, self.block = inst, float(rate), float(start), float(block)
         self.model = StochasticModel(inst)
         self.rng = np.random.default_rng(seed)
         self.generated_to = float(start)
@@ -77,16 +78,22 @@ class EventWorld:
 
     # ------------------------------------------------------------------ events
     def generate_to(self, t: float) -> None:
-        """Draw the events that appear in ``[generated_to, t)`` under the current truth."""
+        """Draw the events that appear up to ``t`` under the current truth, in whole blocks of ``block`` s
+        from ``start`` (so the draws do not depend on when the world is asked; a truth change takes
+        effect at the end of the block drawn last)."""
         from .stochastic.simulate import generate_events
 
         if t <= self.generated_to:
             return
-        tt, vv, dd = generate_events(self.model, self.rng, self.generated_to, t, rate=self.rate)
-        self.times = np.r_[self.times, tt]
-        self.verts = np.r_[self.verts, vv].astype(int)
-        self.durs = np.r_[self.durs, dd]
-        self.generated_to = float(t)
+        step = self.block if self.block > 0 else t - self.generated_to
+        parts = []
+        while self.generated_to < t:  # block by block: the same draws however the calls fall
+            hi = self.generated_to + step
+            parts.append(generate_events(self.model, self.rng, self.generated_to, hi, rate=self.rate))
+            self.generated_to = hi
+        self.times = np.concatenate([self.times, *(p[0] for p in parts)])
+        self.verts = np.concatenate([self.verts, *(p[1] for p in parts)]).astype(int)
+        self.durs = np.concatenate([self.durs, *(p[2] for p in parts)])
 
     def active(self, vertex: int, t: float) -> list[int]:
         """Ids of the events active at position ``vertex`` at time ``t`` (``start <= t <= start + L``)."""

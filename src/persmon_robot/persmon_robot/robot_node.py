@@ -17,8 +17,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Token, Visit, topics
+from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for

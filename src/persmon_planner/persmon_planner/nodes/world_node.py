@@ -17,7 +17,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from persmon_msgs_json import Detection, DetectionReport, MessageError, Plan, Status, TruthEvents, Visit, topics
+from persmon_msgs_json import (
+    Detection,
+    DetectionReport,
+    MessageError,
+    Plan,
+    Status,
+    TruthEvent,
+    TruthEvents,
+    Visit,
+    topics,
+)
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
@@ -170,9 +180,8 @@ class WorldNode(Node):
             part = new[k:k + TRUTH_CHUNK]
             lo = since if k == 0 else part[0]["start"]
             hi = until if k + TRUTH_CHUNK >= len(new) else new[k + TRUTH_CHUNK]["start"]
-            publish_json(self, self.truth_pub, TruthEvents.from_json(
-                {"type": TruthEvents.TYPE, "schema_version": 1, "since": lo, "time": hi, "rate": ev.rate,
-                 "events": part}))
+            publish_json(self, self.truth_pub, TruthEvents(since=lo, time=hi, rate=ev.rate,
+                                                           events=[TruthEvent(**e) for e in part]))
 
     def on_tick(self) -> None:
         now = now_s(self)
