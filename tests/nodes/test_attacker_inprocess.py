@@ -1,4 +1,5 @@
-"""Chapter 5 on the nodes: attacker, robot and monitor in one executor reach a decision and an outcome."""
+"""Chapter 5 on the nodes: attacker, robot, world (the referee) and monitor in one executor reach a decision and
+an outcome."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from persmon_msgs_json.ros import latched_qos, stream_qos, wrap
 from persmon_planner.game.instances import chapter5_instance
 from persmon_planner.instance import instance_to_dict
 from persmon_planner.nodes.monitor_node import MonitorNode
+from persmon_planner.nodes.world_node import WorldNode
 from persmon_planner.plans import markov_to_plan
 from persmon_planner.stochastic.api import MarkovPolicy
 from persmon_robot.attacker_node import AttackerNode
@@ -39,14 +41,16 @@ def test_attacker_decides_and_monitor_reports(ros, psi, L, T, expect_attack):
     inst = chapter5_instance(1, seed=0)
     plan = markov_to_plan(inst, [uniform_chain(inst)])
     robot = ros.add(RobotNode(context=ros.context, parameter_overrides=[P("robot_id", 0), P("seed", 5)]))
-    monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[P("event_rate", 0.0)]))
+    world = ros.add(WorldNode(context=ros.context, parameter_overrides=[P("event_rate", 0.0)]))
+    monitor = ros.add(MonitorNode(context=ros.context))
     attacker = ros.add(AttackerNode(context=ros.context, parameter_overrides=[
         P("T", T), P("Lambda", 0.0), P("L", L), P("psi", psi), P("rho", 5.0), P("seed", 1)]))
     dets = ros.listen(topics.DETECTIONS)
     status = ros.listen(topics.STATUS, qos=stream_qos())
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
     ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
-    assert ros.spin_until(lambda: robot.segments and attacker.spec is not None and monitor.inst is not None)
+    assert ros.spin_until(lambda: robot.segments and attacker.spec is not None and monitor.inst is not None
+                          and world.inst is not None)
     # the attacker decides on what it has heard: every visit the robot sent reaches it before it ticks
     ros.run_clock(T + 300.0, dt=5.0, settle=lambda: not robot.outbox and len(attacker.seen) == robot.sent)
     assert ros.spin_until(lambda: attacker.decision is not None and any(
@@ -116,7 +120,8 @@ def test_attacker_watches_one_robot_of_a_team(ros):
     T, L, psi = 100.0, 8, 0.5
     robots = [ros.add(RobotNode(context=ros.context, parameter_overrides=[P("robot_id", k), P("seed", 5 + k)]))
               for k in (0, 1)]
-    monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[P("event_rate", 0.0)]))
+    world = ros.add(WorldNode(context=ros.context, parameter_overrides=[P("event_rate", 0.0)]))
+    monitor = ros.add(MonitorNode(context=ros.context))
     attacker = ros.add(AttackerNode(context=ros.context, parameter_overrides=[
         P("robot", 1), P("model", "oracle"), P("T", T), P("Lambda", 0.0), P("L", L), P("psi", psi),
         P("rho", 5.0), P("seed", 1)]))
@@ -124,7 +129,7 @@ def test_attacker_watches_one_robot_of_a_team(ros):
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
     ros.publisher(topics.PLAN, latched_qos()).publish(wrap(plan))
     assert ros.spin_until(lambda: all(r.segments for r in robots) and attacker.plan_chain is not None
-                          and monitor.inst is not None)
+                          and monitor.inst is not None and world.inst is not None)
     assert attacker.region == rb
     ros.run_clock(T + 300.0, dt=5.0,
                   settle=lambda: all(not r.outbox for r in robots) and len(attacker.seen) == robots[1].sent)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from rclpy.parameter import Parameter
 
 from persmon_msgs_json import DetectionReport, Status, TruthEvents, Visit, topics
@@ -78,6 +79,11 @@ def test_truth_changes_by_parameter_and_schedule(ros):
         res = world.set_parameters([P("true_psi", bad)])[0]
         assert not res.successful and "true_psi" in res.reason
     assert np.allclose(world.events.model.psi, 0.5)
+    res = world.set_parameters([P("true_duration_scale", [3.0] * inst.n)])[0]
+    assert res.successful and [d.support_max for d in world.events.model.durations] == pytest.approx(
+        [3.0 * d.support_max for d in inst.durations])
+    res = world.set_parameters([P("true_duration_scale", [0.0] * inst.n)])[0]
+    assert not res.successful and "true_duration_scale" in res.reason
     bad = WorldNode(context=ros.context, node_name="w2", parameter_overrides=[
         P("change_at", 5.0), P("change_duration_factor", -1.0)])
     assert bad.change_at == 0.0  # logged and disabled
