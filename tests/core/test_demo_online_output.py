@@ -1,5 +1,5 @@
-"""The demo's --online / --change-* path without processes: what it asks the monitor for, and what it
-prints and plots from the monitor's summary (the processes themselves: test_demo_smoke and friends)."""
+"""The demo's --online / --change-* path without processes: what it asks the world and the estimator for,
+and what it prints and plots from the monitor's summary (the processes themselves: test_demo_smoke and friends)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from persmon_planner.plans import markov_to_plan
 from persmon_planner.replan import region_policies
 
 
-def test_online_and_change_flags_reach_the_monitor_and_the_output(tmp_path, monkeypatch, capsys):
+def test_online_and_change_flags_reach_the_world_and_the_output(tmp_path, monkeypatch, capsys):
     inst = random_stochastic_instance(6, seed=3, size=40)
     path = tmp_path / "ev.json"
     save_instance(inst, path)
@@ -24,7 +24,7 @@ def test_online_and_change_flags_reach_the_monitor_and_the_output(tmp_path, monk
     seen = {}
 
     def fake(args, specs, out, robots):
-        seen["monitor"] = next(s for s in specs if s.executable == "monitor").parameters
+        seen.update({s.executable: s.parameters for s in specs})
         # what the monitor writes beside its summary: the visits it heard (here two, at vertex 0)
         out.mkdir(parents=True, exist_ok=True)
         (out / "visits.csv").write_text("robot,vertex,arrive,depart,plan_id\n"
@@ -39,9 +39,10 @@ def test_online_and_change_flags_reach_the_monitor_and_the_output(tmp_path, monk
                           "--change-duration", "2", "--instance", str(path), "--duration", "6000",
                           "--out", str(tmp_path / "o")])
     assert demo.run_demo(args) == 0
-    mon = seen["monitor"]
-    assert mon["estimate"] is True and mon["change_at"] == 1000.0
-    assert mon["change_psi_factor"] == 1.5 and mon["change_duration_factor"] == 2.0
+    world = seen["world"]
+    assert world["change_at"] == 1000.0 and world["change_psi_factor"] == 1.5 and world["change_duration_factor"] == 2.0
+    assert "estimator" in seen and "change_at" not in seen["monitor"] and "estimate" not in seen["monitor"]
+    assert seen["estimator"]["event_rate"] == seen["world"]["event_rate"] == seen["monitor"]["event_rate"]
     out = capsys.readouterr().out
     # the last published estimates, only the changes above 10 %: psi at vertex 3 doubled, duration at 5
     assert (f"online: 1 parameter updates, the last at t=4321: psi({v3}) {psi3:.3g} -> {2 * psi3:.3g}, "

@@ -41,7 +41,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--objective", default="random", choices=["random", "adversarial-time", "adversarial-vertex"])
     p.add_argument("--event-rate", type=float, default=1.0, help="markov: events per sim s per unit psi")
     p.add_argument("--online", action="store_true",
-                   help="markov: the monitor estimates psi from detections and publishes changes (thesis 4.7)")
+                   help="markov: the estimator node learns psi and durations from the robots' detection reports "
+                        "and publishes changes (thesis 4.7)")
     p.add_argument("--change-at", type=float, default=0.0, metavar="T",
                    help="markov: at sim time T multiply every vertex's true psi and event duration (see below)")
     p.add_argument("--change-psi", type=float, default=1.0, metavar="F", help="with --change-at: psi factor")
@@ -316,9 +317,9 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
                          estimate=args.online, record=prepare_record(args, out), viz=want_viz(args),
-                         monitor_params={"change_at": float(args.change_at),
-                                         "change_psi_factor": float(args.change_psi),
-                                         "change_duration_factor": float(args.change_duration)},
+                         world_params={"change_at": float(args.change_at),
+                                       "change_psi_factor": float(args.change_psi),
+                                       "change_duration_factor": float(args.change_duration)},
                          team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
           f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed:g}x",

@@ -100,7 +100,9 @@ def patrol_nodes(
                   **(planner_params or {})}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
-                  "estimate": bool(estimate), "stop_at": float(stop_at), **(monitor_params or {})}),
+                  "stop_at": float(stop_at), **(monitor_params or {})}),
+        NodeSpec("persmon_planner", "world", "persmon-world", "persmon_world",
+                 {"event_rate": float(event_rate), **(world_params or {})}),
     ]
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),

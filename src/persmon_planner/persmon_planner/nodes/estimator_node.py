@@ -40,6 +40,8 @@ class EstimatorNode(Node):
         self.threshold = float(self.declare_parameter("estimate_threshold", 0.25).value)
         self.durations = bool(self.declare_parameter("estimate_durations", True).value)
         self.inst = None
+        self.plan: Plan | None = None
+        self.heard = 0
         self.tracker: OnlineTracker | None = None
         self.ledger: DetectionLedger | None = None
         self.vert: list[int] = []
@@ -60,9 +62,14 @@ class EstimatorNode(Node):
         inst.require_connected()
         if self.inst is None:
             self.inst = inst
+            if self.plan is not None:
+                self.on_plan(self.plan)
 
     def on_plan(self, plan: Plan) -> None:
         """Estimation starts with the first Markov plan, on the instance's psi and durations as prior."""
+        if plan is not self.plan:
+            self.get_logger().info(f"estimator: plan {plan.plan_id}")
+        self.plan = plan
         if self.tracker is not None or plan.kind != "markov" or self.inst is None:
             return
         start = max(plan.start_time, now_s(self))
@@ -85,6 +92,11 @@ class EstimatorNode(Node):
 
     def on_tick(self) -> None:
         now = now_s(self)
+        if self.plan is not None and self.heard < len(self.plan.robots):
+            n = self.count_publishers(topics.VISITS)
+            if n >= len(self.plan.robots):
+                self.heard = n
+                self.get_logger().info(f"estimator: hears {n} visit publishers")
         if self.tracker is None or now - self.last_update < self.report_period - 1e-6:  # clock ns rounding
             return
         self.last_update = now
