@@ -10,8 +10,8 @@ from persmon_msgs_json import DetectionReport, MessageError, TruthEvent, TruthEv
 
 
 def test_round_trips():
-    for m in (DetectionReport(robot=2, vertex="a", time=12.5, event=7),
-              DetectionReport(robot=0, vertex=3, time=0.0, event="cam0-000017"),
+    for m in (DetectionReport(robot=2, vertex="a", time=12.5, events=[7, 9]),
+              DetectionReport(robot=0, vertex=3, time=0.0, events=["cam0-000017"]),
               TruthEvents(since=10.0, time=20.0, rate=0.05,
                           events=[TruthEvent(id=4, vertex="a", start=11.0, duration=3.5)]),
               TruthEvents(since=0.0, time=0.0, rate=1.0)):
@@ -19,13 +19,13 @@ def test_round_trips():
         assert type(m).from_json(doc) == m
         assert parse_any(doc) == m
         assert json.loads(doc)["type"] in ("detection_report", "truth_events")
-    assert json.loads(DetectionReport(robot=1, vertex="b", time=1.0, event=3).to_json()) == {
-        "type": "detection_report", "schema_version": 1, "robot": 1, "vertex": "b", "time": 1.0, "event": 3}
+    assert json.loads(DetectionReport(robot=1, vertex="b", time=1.0, events=[3]).to_json()) == {
+        "type": "detection_report", "schema_version": 1, "robot": 1, "vertex": "b", "time": 1.0, "events": [3]}
     assert topics.sensed(3) == "/robot_3/sensed"
     assert topics.TRUTH_EVENTS == "/persmon/truth/events"
 
 
-REPORT = {"type": "detection_report", "schema_version": 1, "robot": 0, "vertex": "a", "time": 1.0, "event": 1}
+REPORT = {"type": "detection_report", "schema_version": 1, "robot": 0, "vertex": "a", "time": 1.0, "events": [1, "x"]}
 TRUTH = {"type": "truth_events", "schema_version": 1, "since": 0.0, "time": 5.0, "rate": 1.0,
          "events": [{"id": 0, "vertex": "a", "start": 1.0, "duration": 2.0}]}
 
@@ -36,11 +36,13 @@ TRUTH = {"type": "truth_events", "schema_version": 1, "since": 0.0, "time": 5.0,
     (DetectionReport, REPORT, {"vertex": [1]}, "vertex: expected a vertex id"),
     (DetectionReport, REPORT, {"time": -2.0}, "time: must be >= 0"),
     (DetectionReport, REPORT, {"time": "now"}, "time: expected a number"),
-    (DetectionReport, REPORT, {"event": -3}, "event: must be >= 0"),
-    (DetectionReport, REPORT, {"event": ""}, "event: expected a non-empty string"),
-    (DetectionReport, REPORT, {"event": "x" * 129}, "event: expected a non-empty string of at most 128"),
-    (DetectionReport, REPORT, {"event": 1.5}, "event: expected an integer"),
-    (DetectionReport, REPORT, {"event": None}, "event: expected an integer"),
+    (DetectionReport, REPORT, {"events": [-3]}, "events[0]: must be >= 0"),
+    (DetectionReport, REPORT, {"events": [1, ""]}, "events[1]: expected a non-empty string"),
+    (DetectionReport, REPORT, {"events": ["x" * 129]}, "events[0]: expected a non-empty string of at most 128"),
+    (DetectionReport, REPORT, {"events": [1.5]}, "events[0]: expected an integer"),
+    (DetectionReport, REPORT, {"events": [None]}, "events[0]: expected an integer"),
+    (DetectionReport, REPORT, {"events": 3}, "events: expected a list"),
+    (DetectionReport, REPORT, {"events": []}, "events: must not be empty"),
     (TruthEvents, TRUTH, {"time": -1.0}, "time: must be >= 0"),
     (TruthEvents, TRUTH, {"since": 6.0}, "time: must be >= since"),
     (TruthEvents, TRUTH, {"rate": -1}, "rate: must be >= 0"),
@@ -63,7 +65,7 @@ def test_errors_name_the_field(cls, base, change, field):
 
 
 def test_missing_fields_are_named():
-    for key in ("robot", "vertex", "time", "event"):
+    for key in ("robot", "vertex", "time", "events"):
         with pytest.raises(MessageError, match=f"^{key}: missing"):
             DetectionReport.from_json(json.dumps({k: v for k, v in REPORT.items() if k != key}))
     for key in ("since", "time", "rate", "events"):

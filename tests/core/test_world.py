@@ -27,7 +27,8 @@ def random_visits(inst, horizon, rng, robots=2):
 
 def sense(world, vert, arr):
     """What the robots report: at each arrival, the events active there (as the world node answers)."""
-    return [(int(v), float(a), e) for v, a in zip(vert, arr) for e in world.active(int(v), float(a))]
+    out = [(int(v), float(a), world.active(int(v), float(a))) for v, a in zip(vert, arr)]
+    return [r for r in out if r[2]]
 
 
 def test_active_events_match_a_brute_force_scan():
@@ -72,7 +73,7 @@ def test_sensed_reports_decide_events_as_detect_events_does():
     s = ledger.summary(now)
     assert s["events"] == int(decided.sum()) and s["detected"] == int((det & decided).sum())
     assert s["reward"] == pytest.approx(float(inst.phi[w.verts[det & decided]].sum()))
-    assert s["truth"] and s["reports"] == len(reports) and s["reports"] >= s["detected"]
+    assert s["truth"] and s["reports"] == len(reports) and sum(len(r[2]) for r in reports) >= s["detected"]
     pv = s["per_vertex"]
     for j in range(inst.n):
         m = decided & (w.verts == j)
@@ -82,7 +83,7 @@ def test_sensed_reports_decide_events_as_detect_events_does():
 def test_ledger_without_truth_counts_distinct_reported_events():
     inst = random_stochastic_instance(4, seed=0)
     led = DetectionLedger(inst, rate=2.0, start=0.0, lag=5.0)
-    for pos, t, eid in [(0, 10.0, "a"), (0, 12.0, "a"), (1, 11.0, "b"), (2, 40.0, "c"), (3, 99.0, "d")]:
+    for pos, t, eid in [(0, 12.0, ["a"]), (0, 10.0, ["a"]), (1, 11.0, ["b", "b"]), (2, 40.0, ["c"]), (3, 99.0, ["d"])]:
         led.add_report(pos, t, eid)
     s = led.summary(50.0)  # "d" is not yet counted (later than now - lag)
     assert s["truth"] is False and s["events"] is None

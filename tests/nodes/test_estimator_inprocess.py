@@ -42,8 +42,8 @@ def test_estimator_publishes_params_from_reports(ros):
             visits.append(Visit(robot=k, vertex=inst.ids[int(rng.integers(inst.n))], arrive=t, depart=t))
     visits.sort(key=lambda v: v.arrive)
     for v in visits:
-        reports += [DetectionReport(robot=v.robot, vertex=v.vertex, time=v.arrive, event=e)
-                    for e in world.active(inst.idx(v.vertex), v.arrive)]
+        seen = world.active(inst.idx(v.vertex), v.arrive)
+        reports += [DetectionReport(robot=v.robot, vertex=v.vertex, time=v.arrive, events=seen)] if seen else []
     vpub, rpub = ros.publisher(topics.VISITS, stream_qos()), ros.publisher(topics.DETECTION_REPORTS, stream_qos())
     ref = OnlineTracker(inst, rate=0.2, durations=False)
     led = DetectionLedger(inst)
@@ -57,7 +57,7 @@ def test_estimator_publishes_params_from_reports(ros):
             rpub.publish(wrap(r))
             if k % 50 == 49:
                 ros.quiesce()
-            led.add_report(inst.idx(r.vertex), r.time, r.event)
+            led.add_report(inst.idx(r.vertex), r.time, r.events)
         n_rep, n_vis = sum(r.time <= now for r in reports), sum(v.arrive <= now for v in visits)
         assert ros.spin_until(lambda nv=n_vis, nr=n_rep: len(est.arr) == nv and est.ledger.reports == nr)
         assert ros.quiesce()

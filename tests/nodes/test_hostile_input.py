@@ -27,12 +27,14 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
+from persmon_msgs_json import DetectionReport, Status, Token, TruthEvent, TruthEvents, Visit, topics
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import Status, Token, Visit, topics
 from persmon_planner.instance import instance_to_dict
 from persmon_planner.nodes.common import guard
+from persmon_planner.nodes.estimator_node import EstimatorNode
 from persmon_planner.nodes.monitor_node import MonitorNode
 from persmon_planner.nodes.planner_node import PlannerNode
+from persmon_planner.nodes.world_node import WorldNode
 from persmon_planner.plans import plan_to_chains
 from persmon_robot.attacker_node import AttackerNode
 from persmon_robot.robot_node import RobotNode
@@ -119,20 +121,26 @@ class Team:
         self.monitor = MonitorNode(context=c, parameter_overrides=[Parameter("event_rate", value=0.0)])
         self.robot = RobotNode(context=c, parameter_overrides=robot_params)
         self.attacker = AttackerNode(context=c, parameter_overrides=[Parameter("robot", value=0)])
-        self.nodes = [self.planner, self.monitor, self.robot, self.attacker]
+        self.world = WorldNode(context=c)
+        self.estimator = EstimatorNode(context=c)
+        self.nodes = [self.planner, self.monitor, self.robot, self.attacker, self.world, self.estimator]
         inst, plan = self.planner.inst, self.planner.plan
         self.inst = inst
         self.instance_doc = InstanceMsg(document=instance_to_dict(inst)).to_dict()
         self.plan_doc = plan.to_dict()
-        for n in (self.monitor, self.robot, self.attacker):
+        for n in (self.monitor, self.robot, self.attacker, self.world, self.estimator):
             for s in n.subscriptions:
                 if s.topic_name == topics.INSTANCE:
                     s.callback(String(data=json.dumps(self.instance_doc)))
-        for n in (self.monitor, self.robot):
+        for n in (self.monitor, self.robot, self.world, self.estimator):
             deliver(n, topics.PLAN, json.dumps(self.plan_doc))
         assert self.monitor.plan is not None and self.robot.segments
         ids = inst.ids
         self.visit_doc = Visit(robot=0, vertex=ids[1], arrive=3.0, depart=4.0).to_dict()
+        self.report_doc = DetectionReport(robot=0, vertex=ids[1], time=3.0, events=[7, 8]).to_dict()
+        self.truth_doc = TruthEvents(since=0.0, time=10.0, rate=1.0, events=[
+            TruthEvent(id=7, vertex=ids[1], start=2.0, duration=4.0),
+            TruthEvent(id=8, vertex=ids[0], start=5.0, duration=1.0)]).to_dict()
         if kind == "markov":
             chains = plan_to_chains(inst, plan)
             entries = {str(r): {"v": 1, "vertices": list(map(int, vs)), "matrix": P.tolist(), "switch": 20.0}
@@ -165,7 +173,9 @@ class Team:
 
     def templates(self, topic: str) -> list[dict[str, Any]]:
         return {topics.INSTANCE: [self.instance_doc], topics.PLAN: [self.plan_doc], topics.VISITS: [self.visit_doc],
-                topics.STATUS: self.status_docs, topics.TOKEN: self.token_docs}[topic]
+                topics.STATUS: self.status_docs, topics.TOKEN: self.token_docs,
+                topics.DETECTION_REPORTS: [self.report_doc], topics.sensed(0): [self.report_doc],
+                topics.TRUTH_EVENTS: [self.truth_doc]}[topic]
 
     def close(self) -> None:
         for n in self.nodes:
@@ -258,7 +268,11 @@ def hostile(draw, templates: list[dict[str, Any]]) -> str:
 CASES = [("planner", topics.STATUS), ("monitor", topics.INSTANCE), ("monitor", topics.PLAN),
          ("monitor", topics.VISITS), ("monitor", topics.STATUS), ("monitor", topics.TOKEN),
          ("robot", topics.INSTANCE), ("robot", topics.PLAN), ("robot", topics.STATUS), ("robot", topics.TOKEN),
-         ("attacker", topics.INSTANCE), ("attacker", topics.VISITS)]
+         ("attacker", topics.INSTANCE), ("attacker", topics.VISITS),
+         ("monitor", topics.DETECTION_REPORTS), ("monitor", topics.TRUTH_EVENTS), ("robot", topics.sensed(0)),
+         ("world", topics.INSTANCE), ("world", topics.PLAN), ("world", topics.VISITS), ("world", topics.STATUS),
+         ("estimator", topics.INSTANCE), ("estimator", topics.PLAN), ("estimator", topics.VISITS),
+         ("estimator", topics.DETECTION_REPORTS)]
 
 
 @pytest.mark.parametrize("who, topic", CASES, ids=[f"{w}-{t.rsplit('/', 1)[1]}" for w, t in CASES])
@@ -285,6 +299,11 @@ def test_every_subscription_survives_any_document(team, who, topic):
         doc = dict(team.plan_doc, plan_id=10_000 + len(outcomes))
         assert feed_and_check(node, topics.PLAN, json.dumps(doc)) == "accepted"
         assert node.segments[-1][2] == doc["plan_id"]
+    elif who in ("world", "estimator"):
+        seen = node.visits if who == "world" else node.arr
+        n = len(seen)
+        assert feed_and_check(node, topics.VISITS, json.dumps(team.visit_doc)) == "accepted"
+        assert len(seen) == n + 1
     elif who == "attacker":
         n = len(node.seen)
         assert feed_and_check(node, topics.VISITS, json.dumps(team.visit_doc)) == "accepted"

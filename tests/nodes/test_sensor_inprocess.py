@@ -39,7 +39,7 @@ class FakeSensor(Node):
         self.arrivals += 1
         if self.arrivals % 3 == 0:
             rep = DetectionReport(robot=self.robot, vertex=v.vertex, time=v.arrive,
-                                  event=f"v{v.vertex}-slot{int(v.arrive // 30)}")
+                                  events=[f"v{v.vertex}-slot{int(v.arrive // 30)}"])
             for _ in range(2):  # seen on two frames: the same event, reported twice
                 self.pub.publish(wrap(rep))
                 self.sent.append(rep)
@@ -71,8 +71,9 @@ def test_monitor_counts_what_fake_sensors_report(ros):
     # independent count: distinct events, each at its first report time, up to now - lag
     first: dict[str, tuple[object, float]] = {}
     for r in sent:
-        if r.event not in first or r.time < first[r.event][1]:
-            first[r.event] = (r.vertex, r.time)
+        for e in r.events:
+            if e not in first or r.time < first[e][1]:
+                first[e] = (r.vertex, r.time)
     counted = {e: vt for e, vt in first.items() if vt[1] <= horizon - monitor.decision_lag}
     det = monitor.detections(horizon).data
     assert det["truth"] is False and det["events"] is None and det["reports"] == len(sent)

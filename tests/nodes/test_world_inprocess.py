@@ -49,7 +49,7 @@ def test_world_senses_for_the_robots_and_publishes_the_truth(ros):
     evs = [e for m in truth for e in TruthEvents.from_json(m).events]
     assert evs and [e.id for e in evs] == list(range(len(evs)))  # ids in order, each once
     for k in (0, 1):
-        got = sorted((r.vertex, r.time, r.event) for r in map(DetectionReport.from_json, sensed[k]))
+        got = sorted((r.vertex, r.time, e) for r in map(DetectionReport.from_json, sensed[k]) for e in r.events)
         want = sorted((v.vertex, v.arrive, e.id) for v in sent if v.robot == k for e in evs
                       if e.vertex == v.vertex and e.start <= v.arrive <= e.start + e.duration)
         assert got == want

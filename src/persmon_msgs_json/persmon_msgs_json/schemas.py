@@ -492,10 +492,11 @@ def _event_id(v: Any, path: str) -> Any:
 
 @dataclass
 class DetectionReport(Message):
-    """Robot ``robot`` standing at ``vertex`` detected event ``event`` at ``time`` (simulated seconds).
+    """Robot ``robot`` standing at ``vertex`` detected the events ``events`` at ``time`` (simulated seconds).
 
-    What a sensor reports (thesis 4.2: an event is detected when a robot arrives while it lasts).
-    ``event`` identifies the event: reports of one event by several robots (or twice) count once.
+    What a sensor reports (thesis 4.2: an event is detected when a robot arrives while it lasts), one
+    message per sighting, with the ids of every event seen in it (an id: an integer >= 0 or a non-empty
+    string of at most 128 characters).  Reports of one event by several robots (or twice) count once.
     A sensor node publishes these on ``/robot_<k>/sensed``; the robot forwards them, signed, on
     ``/persmon/detection_reports`` (README, "Sensors").
     """
@@ -504,14 +505,21 @@ class DetectionReport(Message):
     robot: int = 0
     vertex: Any = 0
     time: float = 0.0
-    event: Any = 0
+    events: list[Any] = field(default_factory=list)
+
+    @classmethod
+    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
+        ev = d.get("events")
+        if isinstance(ev, list) and len(ev) > limits.max_walk_length:
+            raise MessageError(f"events: {len(ev)} entries, more than max_walk_length={limits.max_walk_length}")
 
     @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> DetectionReport:
         return cls(robot=_int(_req(d, "robot", ""), "robot", minimum=0),
                    vertex=_vid(_req(d, "vertex", ""), "vertex"),
                    time=_num(_req(d, "time", ""), "time", minimum=0.0),
-                   event=_event_id(_req(d, "event", ""), "event"))
+                   events=[_event_id(e, f"events[{k}]")
+                           for k, e in enumerate(_list(_req(d, "events", ""), "events", nonempty=True))])
 
 
 @dataclass

@@ -31,21 +31,30 @@ class DetectionLedger:
         self.inst, self.rate, self.start, self.lag = inst, float(rate), float(start), float(lag)
         self.first: dict[Any, tuple[int, float]] = {}  # event id -> (position, first report time)
         self.reports = 0
-        self.truth: dict[int, tuple[int, float, float]] = {}  # id -> (position, start, duration)
+        self.truth: dict[int, int] = {}  # event id -> row of the truth arrays
+        self._rows: list[tuple[int, float, float]] = []  # (position, start, duration)
+        self._hit: list[bool] = []  # per row: reported
+        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.truth_to: float | None = None
 
     @property
     def has_truth(self) -> bool:
         return self.truth_to is not None
 
-    def add_report(self, pos: int, t: float, event: Any) -> bool:
-        """One report (position, time, event id); True when it is the event's first."""
+    def add_report(self, pos: int, t: float, events: list[Any]) -> int:
+        """One report (position, time, the ids of the events seen); returns how many were new."""
         self.reports += 1
-        old = self.first.get(event)
-        if old is not None and old[1] <= t:
-            return False
-        self.first[event] = (int(pos), float(t))
-        return old is None
+        new = 0
+        for event in events:
+            old = self.first.get(event)
+            if old is None or t < old[1]:
+                self.first[event] = (int(pos), float(t))
+                new += old is None
+            row = self.truth.get(event) if old is None else None
+            if row is not None:
+                self._hit[row] = True
+                self._arrays = None
+        return new
 
     def add_truth(self, since: float, until: float, rate: float, events: list[tuple[int, int, float, float]]) -> None:
         """A window of the world's truth: ``events`` as ``(id, position, start, duration)``."""
@@ -54,7 +63,19 @@ class DetectionLedger:
         self.rate = float(rate)
         self.truth_to = max(self.truth_to or since, float(until))
         for eid, pos, st, du in events:
-            self.truth[int(eid)] = (int(pos), float(st), float(du))
+            if int(eid) in self.truth:
+                continue
+            self.truth[int(eid)] = len(self._rows)
+            self._rows.append((int(pos), float(st), float(du)))
+            self._hit.append(int(eid) in self.first)
+        self._arrays = None
+
+    def truth_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The truth as arrays: positions, starts, durations, reported (cached until something changes)."""
+        if self._arrays is None:
+            rec = np.array(self._rows, dtype=float).reshape(-1, 3)
+            self._arrays = rec[:, 0].astype(int), rec[:, 1], rec[:, 2], np.array(self._hit, dtype=bool)
+        return self._arrays
 
     def detections(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and first-report times of every reported event, in time order."""
@@ -68,10 +89,7 @@ class DetectionLedger:
         """Counts, reward and the f estimate with a batch-means 95 % interval (see the module doc)."""
         phi = self.inst.phi
         if self.has_truth:
-            ids = np.fromiter(self.truth, dtype=np.int64, count=len(self.truth))
-            rec = np.array([self.truth[i] for i in ids]).reshape(-1, 3)
-            v, t, d = rec[:, 0].astype(int), rec[:, 1], rec[:, 2]
-            hit = np.array([int(i) in self.first for i in ids], dtype=bool)
+            v, t, d, hit = self.truth_arrays()
             dec = hit | (t + d < now - self.lag)
             if not dec.any():
                 return {"events": 0, "detected": 0, "reward": 0.0, "available": 0.0, "truth": True}

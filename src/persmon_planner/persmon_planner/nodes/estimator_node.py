@@ -88,7 +88,7 @@ class EstimatorNode(Node):
     def on_report(self, r: DetectionReport) -> None:
         if self.ledger is None:
             raise MessageError("detection_report: before a Markov plan; dropped")
-        self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.event)
+        self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.events)
 
     def on_tick(self) -> None:
         now = now_s(self)

@@ -139,9 +139,9 @@ class MonitorNode(LossHandling, Node):
             self.robot_back(v.robot, v.arrive)
 
     def on_report(self, r: DetectionReport) -> None:
-        """A robot's sensor saw event ``r.event`` at ``r.vertex``: counted once per event."""
+        """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""
         self.need_instance("detection_report")
-        self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.event)
+        self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.events)
 
     def on_truth(self, msg: TruthEvents) -> None:
         """The simulated world's ground truth (evaluation only): every event, detected or not."""

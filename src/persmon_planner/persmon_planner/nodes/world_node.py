@@ -69,6 +69,7 @@ class WorldNode(Node):
         self.visits: list[tuple[int, float]] = []
         self.early: list[Visit] = []
         self.sensed = 0  # detection reports sent to the robots' sensor topics
+        self.sightings = 0  # (report, event) pairs in them
         self.last_truth = -float("inf")
         self.sensor_pubs: dict[int, tuple[Any, deque]] = {}  # robot -> (publisher, reports waiting for a reader)
         self.heard = 0
@@ -133,10 +134,11 @@ class WorldNode(Node):
         self.visits.append((pos, v.arrive))
         if self.events is None:
             return
-        box = self.sensor(v.robot)[1]
-        for eid in self.events.active(pos, v.arrive):
-            box.append(DetectionReport(robot=v.robot, vertex=v.vertex, time=v.arrive, event=eid))
+        seen = self.events.active(pos, v.arrive)
+        if seen:  # one report of every event the robot's sensor sees on arrival
+            self.sensor(v.robot)[1].append(DetectionReport(robot=v.robot, vertex=v.vertex, time=v.arrive, events=seen))
             self.sensed += 1
+            self.sightings += len(seen)
         self.flush()
 
     def on_status(self, st: Status) -> None:
