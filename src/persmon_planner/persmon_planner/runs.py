@@ -3,8 +3,8 @@
 A run is read from a rosbag2 bag written by the recorder node (``persmon demo --record``; read
 with ``rosbags``) or from a demo output folder (``summary.json`` and ``visits.csv``).  From its
 visits we recompute what the monitor computed live: the latency table (``monitoring.LatencyTracker``,
-Definition 3.2.1 over the observed window) and, for Markov plans, the detections.  The detections
-the monitor drew at random cannot be redrawn offline (its events are not recorded), so we give
+Definition 3.2.1 over the observed window) and, for Markov plans, the detections.  The random
+events are the world node's (its ``/persmon/truth/events`` is recorded but not read here), so we give
 the monitor's own last summary as recorded and beside it the *expected* detections given the
 visits actually made (``online.visit_exposures``: psi_j E[min(L_j, g)] summed over the gaps g at j).
 """

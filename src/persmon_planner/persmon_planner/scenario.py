@@ -110,8 +110,8 @@ def patrol_nodes(
         if base:
             params.update(motion="base", initial_pose=True)
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
-        # (the robots' sensor), estimator, recorder
-        params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(record))
+        # (the robots' sensor), estimator, viz, recorder
+        params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))
         params.update((robot_params or {}).get(k, {}))
         ns = f"robot_{k}" if base else ""
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))

@@ -50,7 +50,7 @@ class WorldNode(Node):
         use_sim_time(self)
         self.event_rate = float(self.declare_parameter("event_rate", 1.0).value)
         self.event_seed = int(self.declare_parameter("event_seed", 0).value)
-        self.truth_period = float(self.declare_parameter("truth_period", 5.0).value)
+        self.truth_period = float(self.declare_parameter("truth_period", 50.0).value)
         self.decision_lag = float(self.declare_parameter("decision_lag", 5.0).value)
         self.declare_parameter("true_psi", [0.0])
         self.declare_parameter("true_duration_scale", [0.0])
