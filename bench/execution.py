@@ -3,6 +3,7 @@
     python bench/execution.py            # 1000 Monte Carlo runs per evaluation
     python bench/execution.py --quick    # 200 runs, speed_cv 0 and 0.2 only
     python bench/execution.py --timing   # only the Monte Carlo run-time table
+    python bench/execution.py --irsim    # only the ir-sim table (needs pip install ir-sim)
 
 Instances: the shipped one (12 vertices), 3.6.1 instances n = 30 and 60 (``persmon generate latency
 --n N --seed 1``), and the patrolling_sim maps ``1r5`` and ``grid`` with constraints drawn by the
@@ -12,6 +13,11 @@ For each speed_cv: the plan for exact travel, and the plan of ``persmon plan lat
 (seed 12345) of the noise model of ``persmon_planner.latency.robustness`` with schedule keeping,
 horizon 20 longest periods.  Then the run time of that Monte Carlo: 1000 runs of the n = 60 plan,
 wall and CPU time of five repetitions, with the machine's load average beside them.
+Then, if ir-sim is installed, what ``base_sim engine:=irsim`` (turning, acceleration, robots
+steering around each other) does to the violations on the shipped instance: the exact-travel plan
+and the ``--risk 0.05`` plan (made for speed_cv 0.2) driven in ir-sim with schedule keeping
+(``persmon_robot.irsim_world.run_walks``, 3 runs of 3 longest periods each), the fraction of gaps
+over r(v) beside the kinematic Monte Carlo's over the same horizon (1000 runs).
 Raw numbers: ``bench/out/execution.json``.
 """
 
@@ -57,6 +63,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--timing", action="store_true", help="only the Monte Carlo run-time table")
+    ap.add_argument("--irsim", action="store_true", help="only the ir-sim table")
     args = ap.parse_args()
     runs = 200 if args.quick else 1000
     cvs = [0.0, 0.2] if args.quick else [0.0, 0.1, 0.2, 0.3]
@@ -64,6 +71,8 @@ def main() -> int:
     raw: dict = {}
     if args.timing:
         return timing(raw, args)
+    if args.irsim:
+        return irsim_table(raw, args)
     print("| instance | speed_cv | robots (exact-travel plan) | max violation prob. | "
           f"robots (--risk {risk}) | inflation | max violation prob. (--risk) |")
     print("|---|---|---|---|---|---|---|")
@@ -87,6 +96,71 @@ def main() -> int:
             print(f"| {name} | {cv:g} | {nominal.robots} | {fmt(ev['max_violation_probability'])} | "
                   f"{'-' if rob is None else rob} | {'-' if infl is None else f'{infl:g}'} | {fmt(pr)} |", flush=True)
     timing(raw, args)
+    irsim_table(raw, args)
+    return 0
+
+
+def pooled_fraction(inst, walks, noise: NoiseModel, horizon: float, runs: int = 1000) -> float:
+    """All gaps over r(v) / all gaps, pooled over vertices and runs, in the kinematic Monte Carlo."""
+    import numpy as np
+
+    from persmon_planner.latency.robustness import gaps_per_vertex, planned_stream, simulate_streams
+
+    streams = [planned_stream(inst, w, horizon) for w in walks]
+    sims = simulate_streams(streams, noise, runs, np.random.default_rng(12345))
+    over = total = 0
+    for v, g in gaps_per_vertex(inst, streams, sims, horizon).items():
+        if g is not None and g.size:
+            f = g[np.isfinite(g)]
+            over += int(np.sum(f > inst.r[v] + 1e-9))
+            total += f.size
+    return over / max(total, 1)
+
+
+def irsim_table(raw: dict, args: argparse.Namespace) -> int:
+    """Exact-travel and --risk plans driven in ir-sim against the kinematic Monte Carlo (shipped instance)."""
+    import importlib.util
+
+    if importlib.util.find_spec("irsim") is None:
+        print("\nir-sim table skipped: ir-sim is not installed (pip install ir-sim)")
+        return 0
+    from persmon_planner.latency.robustness import observed_violations
+    from persmon_planner.latency.walks import expand
+    from persmon_robot.irsim_world import IrsimConfig, run_walks
+
+    name, inst = instances()[0]
+    exact = plan_latency(inst, ALG).walks
+    robust = plan_latency_robust(inst, ALG, NoiseModel(0.2), 0.05, runs=300, mc_seed=0)
+    runs = 3
+    print(f"\nir-sim engine ({IrsimConfig().kinematics} drive, {IrsimConfig().behavior}, radius "
+          f"{IrsimConfig().radius}, accel {IrsimConfig().accel}, max turn {IrsimConfig().max_turn} rad/s), {name}, "
+          f"{runs} runs of 3 longest periods each\n")
+    print("| plan | robots | speed_cv | gaps over r(v), ir-sim | fraction, ir-sim | fraction, kinematic Monte Carlo |"
+          " mean lateness at departure, ir-sim (s) | wall s per run |")
+    print("|---|---|---|---|---|---|---|---|")
+    raw["irsim"] = []
+    for label, walks in (("exact travel", exact), (f"--risk 0.05 (inflation {robust.inflation:g})", robust.walks)):
+        H = 3 * max(expand(inst, w).period for w in walks)
+        for cv in (0.0, 0.2):
+            over = total = 0
+            late, wall = [], []
+            for seed in range(runs):
+                t0 = time.perf_counter()
+                r, v, a, d, pd = run_walks(inst, walks, H, noise=NoiseModel(cv), seed=seed)
+                wall.append(time.perf_counter() - t0)
+                ex, cnt = observed_violations(inst, v, a, d, H)
+                over, total = over + int(ex.sum()), total + int(cnt.sum())
+                late.extend((d - pd).tolist())  # lateness at departure against the plan's
+            mc = pooled_fraction(inst, walks, NoiseModel(cv), H)
+            row = {"plan": label, "robots": len(walks), "speed_cv": cv, "over": over, "gaps": total,
+                   "fraction": over / max(total, 1), "mc_fraction": mc, "mean_lateness": sum(late) / max(len(late), 1),
+                   "wall_per_run": sum(wall) / runs}
+            raw["irsim"].append(row)
+            print(f"| {label} | {len(walks)} | {cv:g} | {over} / {total} | {row['fraction']:.3f} | {mc:.3f} | "
+                  f"{row['mean_lateness']:.1f} | {row['wall_per_run']:.0f} |", flush=True)
+    if args.irsim:
+        OUT.mkdir(parents=True, exist_ok=True)
+        (OUT / "execution_irsim.json").write_text(json.dumps(raw, indent=1, default=str))
     return 0
 
 

@@ -204,3 +204,61 @@ class IrsimWorld:
     def close(self) -> None:
         with contextlib.suppress(Exception), contextlib.redirect_stdout(io.StringIO()):
             self.env.end(0)
+
+
+def run_walks(inst, walks: list, horizon: float, *, cfg: IrsimConfig = IrsimConfig(), noise: NoiseModel | None = None,
+              seed: int = 0, max_speed: float = 1.0, arrival_radius: float = 0.5
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Walks driven in ir-sim with the robot node's schedule keeping, without ROS: every robot
+    starts where its schedule is at time 0 (``base_motion``'s initial pose), counts a vertex reached
+    within ``arrival_radius``, leaves at max(arrival, planned departure) for the next planned vertex.
+    Returns (robot, vertex, arrive, depart, planned departure) of the visits with arrival in
+    [0, horizon] (a hold in force at time 0 is a visit arriving at 0)."""
+    from persmon_planner.latency.robustness import planned_stream
+    from persmon_planner.latency.walks import expand
+
+    from .schedule import scheduled_position, vertex_positions
+
+    xy, _ = vertex_positions(inst)
+    streams = [planned_stream(inst, w, horizon) for w in walks]
+    starts = []
+    for w in walks:
+        s = expand(inst, w)
+        u, v, f, _ = scheduled_position(s, s.phase)
+        p = (1 - f) * xy[u] + f * xy[v]
+        d = xy[v] - xy[u]
+        starts.append([p[0], p[1], math.atan2(d[1], d[0]) if f > 0 else 0.0])
+    world = IrsimWorld(np.array(starts), max_speed, cfg, noise=noise, seed=seed, bounds=(xy.min(0), xy.max(0)))
+    n = len(walks)
+    item = [0] * n  # current item of each robot's stream
+    leave = [0.0 if s.vertex[0] < 0 else float(s.p_dep[0]) for s in streams]  # holding until (None: driving)
+    out: list[tuple[int, int, float, float, float]] = []
+    for k, s in enumerate(streams):
+        if s.vertex[0] >= 0:
+            out.append((k, int(s.vertex[0]), 0.0, leave[k], leave[k]))
+    driving = [False] * n
+    try:
+        while world.t <= horizon:
+            for k, s in enumerate(streams):
+                if s.stationary:
+                    continue
+                if not driving[k] and world.t >= leave[k] and item[k] + 1 < len(s.vertex):
+                    item[k] += 1
+                    x, y = xy[s.vertex[item[k]]]
+                    world.set_goal(k, x, y)
+                    driving[k] = True
+            world.step()
+            for k, s in enumerate(streams):
+                if driving[k]:
+                    x, y, _ = world.pose(k)
+                    gx, gy = xy[s.vertex[item[k]]]
+                    if math.hypot(x - gx, y - gy) <= arrival_radius:
+                        a = world.t
+                        leave[k] = max(a, float(s.p_dep[item[k]]))
+                        driving[k] = False
+                        out.append((k, int(s.vertex[item[k]]), a, leave[k], float(s.p_dep[item[k]])))
+    finally:
+        world.close()
+    r, v, a, d, pd = (np.array(c) for c in zip(*out)) if out else (np.zeros(0),) * 5
+    keep = a <= horizon
+    return r[keep].astype(int), v[keep].astype(int), a[keep], d[keep], pd[keep]
