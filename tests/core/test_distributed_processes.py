@@ -2,28 +2,26 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
+import numpy as np
+from scipy.stats import chi2
 
 from persmon_msgs_json import Plan
 from persmon_planner.instance import save_instance
 from persmon_planner.instance.generate import random_stochastic_instance
 from persmon_planner.plans import plan_to_chains
 from persmon_planner.stochastic.api import MarkovPolicy, evaluate_markov
+from persmon_planner.stochastic.mixing import mean_hitting_times, patrol_violation
 from persmon_planner.stochastic.multi import centralized_ascent
 from persmon_planner.stochastic.objective import as_model
+from persmon_planner.stochastic.simulate import monte_carlo
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "the visit-based estimate of f below cannot work on the chains this run agrees on (session 3): chain "
-    "search converges to near-absorbing stays. The in-memory token ring on the same instance ends with "
-    "diagonals 0.9992, 1.0 and 0.9998 (f = 23.00), and the process run's visits show robot 0 at vertex 17 "
-    "for 1212 consecutive steps, so a 1300 s window holds one sojourn and the estimated chain is "
-    "reducible. Check the visits against the heartbeats' chains (transition likelihood) instead."))
 def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     inst = random_stochastic_instance(20, seed=1)  # 4.9.1's construction
     path = tmp_path / "s20.json"
@@ -43,38 +41,65 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     assert sorted(v for vs in vsets for v in vs) == list(range(inst.n))  # a partition of V
     start = Plan.from_json(s["plans"][0])
     f0 = evaluate_markov(inst, [MarkovPolicy(v, P) for v, P in plan_to_chains(inst, start).values()])
-    central = centralized_ascent(as_model(inst), 3, "random", seed=0).value
+    # 4.6.2 under the robots' rules: each robot patrols its start region (admissible patrol chains,
+    # stochastic.mixing), from the plan's own chains
+    start_chains = list(plan_to_chains(inst, start).values())
+    central = centralized_ascent(as_model(inst), 3, "random", seed=0, vertex_sets=[v for v, _ in start_chains],
+                                 start=[P for _, P in start_chains], patrol=True).value
     print(f"\ndistributed f = {final['f']:.4f} (start {f0['expected_reward']:.4f}); centralised 4.6.2 "
           f"{central:.4f}; ratio {final['f'] / central:.4f}; {len(dist['objective'])} adopted moves, "
           f"{dist['messages']} token messages, {dist['rounds']} rounds")
     assert final["f"] > f0["expected_reward"]
-    # what the robots actually ran, from their recorded visits once the last move has taken effect
-    # (switch delay, then at most a diameter of transit): each robot stays on its reported vertex set,
-    # and f of the chains estimated from its transitions (counted here) is the reported f
-    import csv
-
-    import numpy as np
-
+    assert final["f"] >= 0.95 * central
+    # the agreed chains (the last team view the robots' token messages gave the monitor) ...
+    model = as_model(inst)
+    agreed = {int(r): MarkovPolicy([inst.idx(v) for v in final["partition"][r]], np.asarray(final["chains"][r]))
+              for r in final["partition"]}
+    for r, pol in agreed.items():
+        assert patrol_violation(model.space(pol.vertices), pol.matrix) is None, r  # irreducible, mixing bound
+    # ... and f of them by an independent simulation of the problem statement (4.2), run long against their
+    # mixing (worst mean first-passage time about 1200 here; window 40 times that)
+    H = max(mean_hitting_times(model.space(p.vertices), p.matrix).max() for p in agreed.values())
+    mc = monte_carlo(inst, list(agreed.values()), replicas=24, window=40 * H, burn_in=4 * H, events_per_vertex=400,
+                     seed=0)
+    print(f"agreed chains: worst mean first-passage {H:.0f}; f by simulation {mc.f:.4f} +- {mc.f_se:.4f} "
+          f"(reported {final['f']:.4f})")
+    assert abs(mc.f - final["f"]) <= 4 * mc.f_se + 1e-3 * final["f"], (mc.f, mc.f_se, final["f"])
+    # what the robots actually ran, from their recorded visits once the last change has taken effect
+    # (switch delay, then at most a diameter of transit): each robot stays on its agreed vertex set and its
+    # transitions out of each vertex follow the agreed chain's row (G-test of the transition counts against
+    # the chain, all rows with >= 20 departures pooled; a transition the chain forbids fails outright)
     settle = final["time"] + 10.0 + float(inst.distance.max()) + 1.0
     seq: dict[int, list[int]] = {}
     with open(out / "visits.csv") as fh:
         for row in csv.DictReader(fh):
             if float(row["arrive"]) >= settle:
                 seq.setdefault(int(row["robot"]), []).append(inst.idx(row["vertex"]))
-    est = []
-    for rid, vs in final["partition"].items():
-        mine = [inst.idx(v) for v in vs]
-        walk = seq.get(int(rid), [])
+    G, df, tested = 0.0, 0, 0
+    for rid, pol in agreed.items():
+        mine = pol.vertices
+        walk = seq.get(rid, [])
         assert len(walk) > 50, (rid, len(walk), settle)
         assert set(walk) <= set(mine), (rid, sorted(set(walk) - set(mine)))
         pos = {v: k for k, v in enumerate(mine)}
         C = np.zeros((len(mine), len(mine)))
         for a, b in zip(walk, walk[1:]):
             C[pos[a], pos[b]] += 1
-        rows = C.sum(axis=1, keepdims=True)
-        est.append(MarkovPolicy(mine, np.where(rows > 0, C / np.maximum(rows, 1), np.eye(len(mine)))))
-    f_hat = evaluate_markov(inst, est)["expected_reward"]
-    print(f"f of the chains estimated from the visits after t={settle:g}: {f_hat:.4f} (reported {final['f']:.4f})")
-    assert abs(f_hat - final["f"]) <= 0.15 * final["f"], (f_hat, final["f"])
-    assert final["f"] >= 0.95 * central
+        forbidden = (C > 0) & (pol.matrix <= 0)
+        assert not forbidden.any(), (rid, np.argwhere(forbidden))
+        for a in range(len(mine)):
+            n_a = C[a].sum()
+            if n_a < 20:
+                continue
+            supp = pol.matrix[a] > 0
+            expect = n_a * pol.matrix[a][supp]
+            obs = C[a][supp]
+            G += 2.0 * float(np.sum(np.where(obs > 0, obs * np.log(np.where(obs > 0, obs, 1.0) / expect), 0.0)))
+            df += int(supp.sum()) - 1
+            tested += int(n_a)
+    p_value = float(chi2.sf(G, df)) if df else 1.0
+    print(f"visits after t={settle:g}: {tested} transitions in rows with >= 20 departures; G = {G:.1f} on {df} "
+          f"degrees of freedom, p = {p_value:.3g}")
+    assert tested >= 500 and df >= 3, (tested, df)
+    assert p_value > 1e-4, (G, df)
     assert (out / "partition.png").stat().st_size > 10_000

@@ -15,6 +15,7 @@ from persmon_planner.instance.generate import random_stochastic_instance
 from persmon_planner.replan import random_walk
 from persmon_planner.replan import regions as _regions
 from persmon_planner.stochastic.api import evaluate_markov
+from persmon_planner.stochastic.mixing import MIXING_FACTOR, mean_hitting_times
 from persmon_planner.stochastic.model import MarkovPolicy
 from persmon_planner.stochastic.multi import centralized_ascent
 from persmon_planner.stochastic.objective import as_model
@@ -110,12 +111,16 @@ def run_to_convergence(net: Network, until: float = 20000.0) -> float:
 # --------------------------------------------------------------------------- the headline result
 @pytest.fixture(scope="module")
 def centralised(inst):
-    return centralized_ascent(as_model(inst), 3, "random", seed=0)
+    """4.6.2 under the same rules as the robots: each robot patrols its start region (admissible patrol
+    chains, stochastic.mixing), starting from the same random walks.  Without the patrol rule the ascent
+    reaches f = 21.53 by chains absorbed at one vertex each (diagonal 1.0), which patrol nothing."""
+    return centralized_ascent(as_model(inst), 3, "random", seed=0, vertex_sets=regions(inst), patrol=True)
 
 
 def test_converges_close_to_centralised_ascent(inst, start_team, centralised):
     """4.9.3 setting (moves 1 and 2, partitions only), f objective, each holder also improving its own chain
-    with Algorithm 5 (``chain_search``): within 5 % of the centralised ascent of 4.6.2."""
+    with Algorithm 5 (``chain_search``): within 5 % of the centralised ascent of 4.6.2, every chain an admissible
+    patrol chain of its set (irreducible, within the mixing bound)."""
     net = make_net(inst, start_team, chain_search=True)
     end = run_to_convergence(net)
     check_converged(net)
@@ -130,6 +135,12 @@ def test_converges_close_to_centralised_ascent(inst, start_team, centralised):
           f"partition {[a.policy.vertices for a in net.agents.values()]}")
     assert f_dist > f_start
     assert f_dist >= 0.95 * centralised.value
+    model = as_model(inst)
+    for p in own_policies(net):
+        space = model.space(p.vertices)
+        H = mean_hitting_times(space, p.matrix).max()
+        assert H <= MIXING_FACTOR * mean_hitting_times(space, random_walk(inst, p.vertices).matrix).max() + 1e-6
+        assert np.diag(p.matrix).max() < 0.999, np.diag(p.matrix)  # no near-absorbing stay (was 0.9998)
     # each agent's reported objective is the team f recomputed from scratch
     for a in net.agents.values():
         assert a.team_value() == pytest.approx(f_dist, rel=1e-9)
@@ -232,7 +243,7 @@ def test_holder_killed_token_regenerated(inst, start_team):
     state = {"t_kill": None}
 
     def kill_holder(net: Network, r: int, msg) -> None:
-        if r == 1 and msg.op == "token" and msg.receiver == 1 and state["t_kill"] is None and net.now > 5.0:
+        if r == 1 and msg.op == "token" and msg.receiver == 1 and state["t_kill"] is None and net.now > 1.0:
             net.kill_after.add(1)
             state["t_kill"] = net.now
 

@@ -83,6 +83,7 @@ from persmon_msgs_json.schemas import Token
 from persmon_planner.instance.model import Instance
 from persmon_planner.stochastic.direct_search import direct_search
 from persmon_planner.stochastic.local_moves import neighbouring_robots, try_pair
+from persmon_planner.stochastic.mixing import is_admissible
 from persmon_planner.stochastic.model import MarkovPolicy, check_team_view, policy_from_entry
 from persmon_planner.stochastic.multi import RobotObjective, check_objective
 from persmon_planner.stochastic.objective import as_model, local_objective
@@ -473,7 +474,9 @@ class LocalMoveAgent:
     def _improve_chain(self, tid: Tid, now: float) -> bool:
         """Optional (``chain_search``): Algorithm 5 on our own chain over ``V_r``, the others fixed (the step of
         4.6.2 / Observation 4.6.1, done by the holder alone); adopted if the team objective rises by more than
-        ``chain_tol`` (relative).  Only chains with one communicating class over all of ``V_r`` are admitted."""
+        ``chain_tol`` (relative).  Only admissible patrol chains are admitted: one communicating class over all of
+        ``V_r`` and the mixing bound of :mod:`persmon_planner.stochastic.mixing` (without it the search drifts
+        to near-absorbing stays; see there)."""
         ids, pols = self.team_list()
         key = tuple((r, self.versions[r]) for r in ids)
         if key == self._searched:
@@ -481,14 +484,11 @@ class LocalMoveAgent:
         self._searched = key
         me = self.policy
         others = [p for r, p in zip(ids, pols) if r != self.id]
-        obj = RobotObjective(self.model, me.vertices, others, self.objective, tie_break=1e-3)
+        obj = RobotObjective(self.model, me.vertices, others, self.objective, tie_break=1e-3, patrol=True)
         space = obj.space
-
-        def f(P: np.ndarray) -> float:
-            classes = space.closed_classes(P)
-            if len(classes) != 1 or len(classes[0]) != space.k:
-                return -np.inf
-            return obj(P)
+        if not is_admissible(space, me.matrix):
+            return False  # Algorithm 5 needs an admissible start (plans and local moves give one)
+        f = obj
 
         seed = int(np.random.default_rng([self.seed, self.id, tid[0], tid[1], self.versions[self.id]])
                    .integers(2**31))

@@ -297,9 +297,10 @@ class MonitorNode(Node):
         ev = evaluate_markov(truth, [p for _, p in self.team.values()])
         rec = {"time": now_s(self), "f": ev["expected_reward"], "f2": ev["f2"], "f3": ev["f3"],
                "messages": st["messages"], "round": st["rounds"],
-               "partition": {str(r): [self.inst.ids[v] for v in p.vertices] for r, (_, p) in self.team.items()}}
+               "partition": {str(r): [self.inst.ids[v] for v in p.vertices] for r, (_, p) in self.team.items()},
+               "chains": {str(r): p.matrix.tolist() for r, (_, p) in self.team.items()}}  # over "partition"
         st["objective"].append(rec)
-        self.emit("objective", rec["time"], **{k: v for k, v in rec.items() if k != "time"})
+        self.emit("objective", rec["time"], **{k: v for k, v in rec.items() if k not in ("time", "chains")})
 
     # ------------------------------------------------------------------ attacks (chapter 5)
     def parse_attack(self, st: Status) -> dict[str, Any]:

@@ -3,7 +3,8 @@
 Every function takes the instance and the policies involved and returns *new* policies (or
 ``None`` when the move is not possible or the result would not be one communicating class over
 its vertex set); inputs are never modified.  They are meant to be called by robot nodes in a
-token-passing scheme (Algorithm 6): :func:`try_pair` is one call of Algorithm 6 for a pair.
+token-passing scheme (Algorithm 6): :func:`try_pair` is one call of Algorithm 6 for a pair; it only
+proposes moves whose new chains are admissible patrol chains (the mixing bound of :mod:`.mixing`).
 
 Conventions (the thesis leaves them open):
 
@@ -23,6 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..instance.model import Instance
+from .mixing import is_admissible
 from .model import MarkovPolicy, StochasticModel
 from .objective import as_model, local_objective
 
@@ -143,9 +145,9 @@ def neighbouring_robots(inst: Instance | StochasticModel, policies: Sequence[Mar
 def try_pair(inst: Instance | StochasticModel, policies: Sequence[MarkovPolicy], r: int, k: int, *,
              objective: str = "random", moves: Sequence[int] = (1, 2, 3), tol: float = 1e-12,
              rel_tol: float = 0.0) -> list[MarkovPolicy] | None:
-    """Algorithm 6 for robots ``r`` and ``k``: the first local move that improves the objective on
-    ``V_r ∪ V_k`` (all robots' chains counted) by more than ``tol + rel_tol * |objective|``, as a new
-    list of policies; ``None`` if none does."""
+    """Algorithm 6 for robots ``r`` and ``k``: the first local move whose two new chains are admissible
+    patrol chains (:mod:`.mixing`) and that improves the objective on ``V_r ∪ V_k`` (all robots' chains
+    counted) by more than ``tol + rel_tol * |objective|``, as a new list of policies; ``None`` if none does."""
     model = as_model(inst)
     pr, pk = policies[r], policies[k]
     subset = sorted(set(pr.vertices) | set(pk.vertices))
@@ -159,7 +161,7 @@ def try_pair(inst: Instance | StochasticModel, policies: Sequence[MarkovPolicy],
         if 2 in moves:
             cands.extend(exchange_vertices(model, pr, pk, i, j) for j in pk.vertices)
         for c in cands:
-            if c is None:
+            if c is None or not all(is_admissible(model.space(p.vertices), p.matrix) for p in c):
                 continue
             new = list(policies)
             new[r], new[k] = c

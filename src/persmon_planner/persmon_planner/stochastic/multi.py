@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .direct_search import DirectSearchResult, direct_search
+from .mixing import is_admissible
 from .model import MarkovPolicy, StochasticModel
 from .objective import (
     ChainError,
@@ -57,12 +58,14 @@ class RobotObjective:
     objectives so that the search can move on their plateaus (f2 and f3 are flat, often 0, while
     some robot uses an edge too long to detect anything after it): ``tie_break * f`` for f2 and
     ``tie_break * mean_j log(1e-6 + phi_j P[worst-case detection at j] / max phi)`` (a smooth proxy of the
-    minimum that penalises giving up a vertex) for f3; it is 0 for ``random``.
+    minimum that penalises giving up a vertex) for f3; it is 0 for ``random``.  ``patrol=True`` admits
+    only patrol chains (irreducible on ``vertices``, the mixing bound of :mod:`.mixing`); others are ``-inf``.
     """
 
     def __init__(self, model: StochasticModel, vertices: Sequence[int], others: Sequence[MarkovPolicy],
-                 objective: str = "random", tie_break: float = 0.0) -> None:
+                 objective: str = "random", tie_break: float = 0.0, patrol: bool = False) -> None:
         self.model = model
+        self.patrol = bool(patrol)
         self.objective = check_objective(objective)
         self.space = model.space(list(vertices))
         self.tie_break = float(tie_break) if objective != "random" else 0.0
@@ -105,6 +108,8 @@ class RobotObjective:
             return np.ones(self.space.k)
 
     def __call__(self, P: np.ndarray) -> float:
+        if self.patrol and not is_admissible(self.space, P):
+            return -np.inf
         try:
             val, f_val = self.parts(P)
         except (ChainError, np.linalg.LinAlgError):
@@ -169,12 +174,14 @@ class AscentResult:
 def centralized_ascent(model: StochasticModel, robots: int, objective: str = "random", *,
                        seed: int | None = 0, vertex_sets: Sequence[Sequence[int]] | None = None,
                        start: Sequence[np.ndarray] | None = None, max_rounds: int = 5, tol: float = 1e-7,
-                       tie_break: float = 1e-3, time_limit: float | None = None,
+                       tie_break: float = 1e-3, time_limit: float | None = None, patrol: bool = False,
                        progress: Callable[[float, str], None] | None = None, **search_options) -> AscentResult:
     """4.6.2: improve each robot's chain in turn with Algorithm 5 until no robot improves the team value.
 
     ``vertex_sets`` (default: every robot on all vertices) and ``start`` matrices may be given;
-    otherwise the starting chains are random (seeded).  Extra keyword arguments go to
+    otherwise the starting chains are random (seeded).  ``patrol=True``: every chain must stay an admissible
+    patrol chain of its set (:mod:`.mixing`; the starts are then the simple random walks).  Extra keyword
+    arguments go to
     :func:`~.direct_search.direct_search` (e.g. ``gamma_min``, ``M``, ``random_directions``).
     """
     check_objective(objective)
@@ -183,7 +190,12 @@ def centralized_ascent(model: StochasticModel, robots: int, objective: str = "ra
     sets = [list(range(model.n)) for _ in range(robots)] if vertex_sets is None else [list(s) for s in vertex_sets]
     if len(sets) != robots:
         raise ValueError(f"vertex_sets: expected {robots} sets, got {len(sets)}")
-    mats = [random_start(model, s, rng) for s in sets] if start is None else [np.asarray(P, float) for P in start]
+    if start is not None:
+        mats = [np.asarray(P, float) for P in start]
+    elif patrol:
+        mats = [model.space(s).mask / model.space(s).mask.sum(axis=1, keepdims=True) for s in sets]
+    else:
+        mats = [random_start(model, s, rng) for s in sets]
     policies = [MarkovPolicy(s, P) for s, P in zip(sets, mats)]
     history: list[tuple[int, int, int, float]] = []
     searches: list[DirectSearchResult] = []
@@ -203,7 +215,7 @@ def centralized_ascent(model: StochasticModel, robots: int, objective: str = "ra
             if time_limit is not None and time.perf_counter() - t0 > time_limit:
                 break
             others = policies[:r] + policies[r + 1:]
-            obj = RobotObjective(model, policies[r].vertices, others, objective, tie_break)
+            obj = RobotObjective(model, policies[r].vertices, others, objective, tie_break, patrol=patrol)
             left = None if time_limit is None else max(0.0, time_limit - (time.perf_counter() - t0))
             res = direct_search(obj, obj.space.mask, policies[r].matrix, seed=int(rng.integers(2**31)),
                                 time_limit=left, row_weights=obj.row_weights, **search_options)
