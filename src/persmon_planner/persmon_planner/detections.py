@@ -1,12 +1,17 @@
-"""Random events and their detection from reported visits (thesis 4.2), without ROS.
+"""Detection statistics from what the robots report (thesis 4.2), without ROS.
 
-The monitor node feeds an :class:`EventBook` with simulated time and the robots' visits.  Events
-at vertex j form a Poisson process of rate ``rate * psi_j`` with durations ``L ~ g_j``
-(:func:`persmon_planner.stochastic.simulate.generate_events`); one appearing at t is detected iff
-some robot arrives at j within [t, t + L] (:func:`~persmon_planner.stochastic.simulate.detect_events`).
-The expected detected reward per unit time is ``rate * f`` (eq. 4.3), so
-``reward / (rate * span)`` estimates f.  Events on one trajectory are correlated, so the
-standard error comes from batch means over consecutive time batches, not from the event count.
+The monitor feeds a :class:`DetectionLedger` with ``detection_report`` messages (robot, vertex, time,
+event id) and, when a simulated world runs, with its ground truth (``truth_events``: every event with
+its start and duration).  An event counts once however many robots report it; its detection time is
+the first report's.  The expected detected reward per unit time is ``rate * f`` (eq. 4.3), so
+``reward / (rate * span)`` estimates f.  Events on one trajectory are correlated, so the standard
+error comes from batch means over consecutive time batches, not from the event count.
+
+With the truth, an event is decided once reported or once its window ``[t, t + L]`` ended more than
+``lag`` ago (reports travel), exactly the rule of
+:func:`~persmon_planner.stochastic.simulate.detect_events`, so the per-vertex detection frequencies
+compare with the predicted probabilities (eq. 4.1).  Without it (a real deployment) the missed events
+are unknown: the summary has the detections, the reward and f estimated from them up to ``now - lag``.
 """
 
 from __future__ import annotations
@@ -19,6 +24,89 @@ import numpy as np
 from .instance.model import Instance
 
 
+class DetectionLedger:
+    """Reports and (optionally) truth of one run; ``rate`` is the events' rate per unit psi, ``start``
+    the time from which events count (the truth's first window replaces it)."""
+
+    def __init__(self, inst: Instance, rate: float = 1.0, start: float = 0.0, lag: float = 5.0) -> None:
+        self.inst, self.rate, self.start, self.lag = inst, float(rate), float(start), float(lag)
+        self.first: dict[Any, tuple[int, float]] = {}  # event id -> (position, first report time)
+        self.reports = 0
+        self.truth: dict[int, tuple[int, float, float]] = {}  # id -> (position, start, duration)
+        self.truth_to: float | None = None
+
+    @property
+    def has_truth(self) -> bool:
+        return self.truth_to is not None
+
+    def add_report(self, pos: int, t: float, event: Any) -> bool:
+        """One report (position, time, event id); True when it is the event's first."""
+        self.reports += 1
+        old = self.first.get(event)
+        if old is not None and old[1] <= t:
+            return False
+        self.first[event] = (int(pos), float(t))
+        return old is None
+
+    def add_truth(self, since: float, until: float, rate: float, events: list[tuple[int, int, float, float]]) -> None:
+        """A window of the world's truth: ``events`` as ``(id, position, start, duration)``."""
+        if self.truth_to is None:
+            self.start = float(since)
+        self.rate = float(rate)
+        self.truth_to = max(self.truth_to or since, float(until))
+        for eid, pos, st, du in events:
+            self.truth[int(eid)] = (int(pos), float(st), float(du))
+
+    def detections(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and first-report times of every reported event, in time order."""
+        if not self.first:
+            return np.zeros(0, dtype=int), np.zeros(0)
+        pos, t = map(np.asarray, zip(*self.first.values()))
+        order = np.argsort(t, kind="stable")
+        return pos[order].astype(int), t[order].astype(float)
+
+    def summary(self, now: float, batches: int = 20) -> dict[str, Any]:
+        """Counts, reward and the f estimate with a batch-means 95 % interval (see the module doc)."""
+        phi = self.inst.phi
+        if self.has_truth:
+            ids = np.fromiter(self.truth, dtype=np.int64, count=len(self.truth))
+            rec = np.array([self.truth[i] for i in ids]).reshape(-1, 3)
+            v, t, d = rec[:, 0].astype(int), rec[:, 1], rec[:, 2]
+            hit = np.array([int(i) in self.first for i in ids], dtype=bool)
+            dec = hit | (t + d < now - self.lag)
+            if not dec.any():
+                return {"events": 0, "detected": 0, "reward": 0.0, "available": 0.0, "truth": True}
+            t, v, hit = t[dec], v[dec], hit[dec]
+            t_end = float(t.max())
+        else:
+            v, t = self.detections()
+            keep = t <= now - self.lag
+            v, t = v[keep], t[keep]
+            hit = np.ones(v.size, dtype=bool)
+            t_end = now - self.lag
+            if t_end <= self.start:
+                return {"events": None, "detected": int(v.size), "reward": 0.0, "truth": False}
+        span = max(t_end - self.start, 1e-9)
+        reward = float(phi[v[hit]].sum())
+        out: dict[str, Any] = {"events": int(v.size) if self.has_truth else None, "detected": int(hit.sum()),
+                               "reward": reward, "span": span, "f_estimate": reward / (self.rate * span),
+                               "truth": self.has_truth, "reports": self.reports}
+        if self.has_truth:
+            out.update(available=float(phi[v].sum()), detection_rate=float(hit.mean()))
+        edges = np.linspace(self.start, t_end, batches + 1)
+        b = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, batches - 1)
+        per = np.bincount(b, weights=np.where(hit, phi[v], 0.0), minlength=batches) / (self.rate * span / batches)
+        se = float(per.std(ddof=1) / np.sqrt(batches)) if batches > 1 else float("nan")
+        out.update(f_se=se, f_ci95=[out["f_estimate"] - 1.96 * se, out["f_estimate"] + 1.96 * se])
+        n_j = np.bincount(v, minlength=self.inst.n)
+        d_j = np.bincount(v[hit], minlength=self.inst.n)
+        out["per_vertex"] = {str(self.inst.ids[j]): ({"events": int(n_j[j]), "detected": int(d_j[j])}
+                                                     if self.has_truth else {"detected": int(d_j[j])})
+                             for j in range(self.inst.n)}
+        return out
+
+
+# The monitor's in-process event simulation, until the monitor reads reports (issue 14): to be removed.
 @dataclass
 class EventBook:
     inst: Instance
