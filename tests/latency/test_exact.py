@@ -167,3 +167,44 @@ def test_cli_bound_and_exact(tmp_path, capsys):
     plan = json.loads((tmp_path / "p.json").read_text())
     assert len(plan["robots"]) == 3
     assert main(["bound", str(f), "--time-limit", "-1"]) == 2
+
+
+def test_cpsat_agrees_with_highs_and_the_model_checker():
+    """CP-SAT (OR-Tools, requirements-dev) against HiGHS and the model checker on tiny instances.
+
+    Per period H both solvers must find the same optimum of the periodic program; the best over
+    the periods tried is a real plan (decomposed and checked by the exact evaluator), so it is at
+    least the optimum of the exhaustive oracle and of the model checker, and the horizon program
+    (a relaxation of every plan) is at most it.  ``exact --backend cp-sat`` returns that optimum.
+    """
+    pytest.importorskip("ortools")
+    rng = np.random.default_rng(2026)
+    hit = 0
+    for _ in range(8):
+        n = int(rng.integers(2, 5))
+        L, r = random_tiny(rng, n, max_len=2, r_range=(2, 6))
+        inst = instance_from_matrix(L, r)
+        opt = min_robots(L, r)
+        mc = plan_latency(inst, "exact")
+        assert mc.robots == opt and mc.info["proven_optimal"]
+        grid = make_grid(inst.distance, inst.r, 1.0, side="upper")
+        rmax = int(r.max())
+        best = np.inf
+        for H in sorted({2, 3, 4, rmax, 2 * rmax}):
+            prog, lay = periodic_model(grid, H)
+            hi = solve(prog, backend="highs", time_limit=30)
+            cp = solve(prog, backend="cp-sat", time_limit=30)
+            assert hi.status == cp.status and cp.status in ("optimal", "infeasible"), (H, hi, cp)
+            if cp.status == "optimal":
+                assert round(cp.objective) == round(hi.objective), (L, r, H)
+                walks = periodic_walks(grid, lay, cp.x)
+                assert len(walks) == round(cp.objective) >= opt
+                assert np.all(latency(inst, walks) <= inst.r + 1e-9)
+                best = min(best, len(walks))
+        hit += best == opt
+        hp, _ = horizon_model(make_grid(inst.distance, inst.r, 1.0, side="lower"), 2 * rmax)
+        hz = [solve(hp, backend=b, time_limit=30) for b in ("highs", "cp-sat")]
+        assert round(hz[0].objective) == round(hz[1].objective) <= opt
+        ex = plan_latency(inst, "exact", backend="cp-sat", time_limit=30)
+        assert ex.robots == opt
+    assert hit >= 7  # a period in {2, 3, 4, max r, 2 max r} reaches the optimum (measured 8 of 8)
