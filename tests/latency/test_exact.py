@@ -24,6 +24,8 @@ from persmon_planner.latency.planners import plan_latency
 from persmon_planner.latency.timegrid import horizon_model, make_grid, periodic_model, periodic_walks, solve
 from persmon_planner.latency.walks import latency
 
+NO_ORTOOLS = "OR-Tools is not installed (pip install ortools; requirements-dev.txt has it)"
+
 
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 10**6), n=st.integers(1, 5), p_free=st.sampled_from([0.0, 0.3]),
@@ -131,7 +133,7 @@ def test_time_limit_returns_plan_and_bound():
 def test_integer_programs_agree_with_oracle(backend):
     """The time-expanded programs on cases small enough for them: same optimum, walks decomposed."""
     if backend == "cp-sat":
-        pytest.importorskip("ortools")
+        pytest.importorskip("ortools", reason=NO_ORTOOLS)
     for L, r in [(path_graph([1, 1]), np.array([3.0, 2.0, 4.0])), (path_graph([2]), np.array([3.0, 4.0])),
                  (path_graph([1, 1]), np.array([4.0, 2.0, 4.0]))]:
         inst = instance_from_matrix(L, r)
@@ -177,7 +179,7 @@ def test_cpsat_agrees_with_highs_and_the_model_checker():
     least the optimum of the exhaustive oracle and of the model checker, and the horizon program
     (a relaxation of every plan) is at most it.  ``exact --backend cp-sat`` returns that optimum.
     """
-    pytest.importorskip("ortools")
+    pytest.importorskip("ortools", reason=NO_ORTOOLS)
     rng = np.random.default_rng(2026)
     hit = 0
     for _ in range(8):
@@ -208,3 +210,33 @@ def test_cpsat_agrees_with_highs_and_the_model_checker():
         ex = plan_latency(inst, "exact", backend="cp-sat", time_limit=30)
         assert ex.robots == opt
     assert hit >= 7  # a period in {2, 3, 4, max r, 2 max r} reaches the optimum (measured 8 of 8)
+
+
+def test_periodic_walks_keep_the_phase_when_a_wait_follows_the_first_arrival():
+    """Regression: a cycle whose first travel arc is followed by waits got its phase shifted by them.
+
+    The circulation (2 robots, H = 12, every window covered) is one CP-SAT returned for a 4-vertex
+    instance; its second cycle waits one step right after the arrival the walk starts from.
+    """
+    L = np.full((4, 4), np.inf)
+    for u, v in [(0, 1), (0, 3), (1, 2), (1, 3), (2, 3)]:
+        L[u, v] = L[v, u] = 1.0
+    r = np.array([4.0, 4.0, 6.0, 3.0])
+    inst = instance_from_matrix(L, r)
+    grid = make_grid(inst.distance, inst.r, 1.0, side="upper")
+    prog, lay = periodic_model(grid, 12)
+    flow = {(0, 1): [1, 3, 7, 11], (1, 0): [2, 6, 10], (1, 2): [0], (1, 3): [2, 5, 8], (2, 1): [1, 7],
+            (2, 3): [11], (3, 0): [0], (3, 1): [3], (3, 2): [6, 9], (1, 1): [4, 4, 5, 8, 9], (2, 2): [10]}
+    x = np.zeros(lay.nx)
+    index = {(u, v): a for a, (u, v, _s) in enumerate(lay.arcs)}
+    for (u, v), ts in flow.items():
+        for t in ts:
+            x[index[u, v] * 12 + t] += 1
+    occupied = np.zeros((4, 12), dtype=bool)  # every r(v) consecutive steps hold a visit of v
+    for (_u, v), ts in flow.items():
+        occupied[v, [(t + 1) % 12 for t in ts]] = True
+    assert all(occupied[v, [(t + k) % 12 for k in range(int(r[v]))]].any() for v in range(4) for t in range(12))
+    assert round(prog.c[:lay.nx] @ x[:lay.nx]) == 2
+    walks = periodic_walks(grid, lay, x)
+    assert len(walks) == 2
+    assert np.all(latency(inst, walks) <= inst.r + 1e-9), latency(inst, walks)

@@ -398,7 +398,8 @@ def _cycle_walks(grid: Grid, lay: Layout, cyc: list[int], start: tuple[int, int]
     order = arcs[k0 + 1:] + arcs[:k0 + 1]
     u0, v0, s0 = arcs[k0]
     verts = [v0]
-    holds = [s0 * q - float(grid.real[u0, v0])]
+    early0 = s0 * q - float(grid.real[u0, v0])  # the robot reaches v0 this much before step t_abs
+    holds = [early0]
     for u, v, s in order[:-1]:
         if u == v:
             holds[-1] += q
@@ -407,6 +408,6 @@ def _cycle_walks(grid: Grid, lay: Layout, cyc: list[int], start: tuple[int, int]
             holds.append(s * q - float(grid.real[u, v]))
     # the last arc of ``order`` is the travel arc back to v0 (its rounding is already in holds[0])
     T = total * q
-    arrive0 = t_abs * q - holds[0]  # real time of the early arrival at v0
+    arrive0 = t_abs * q - early0  # real time of the early arrival at v0 (holds[0] also has the waits after it)
     holds = [max(0.0, h) for h in holds]
     return [TimedWalk(list(verts), list(holds), phase=float((k * H * q - arrive0) % T)) for k in range(m)]
