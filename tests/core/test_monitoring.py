@@ -83,3 +83,27 @@ def test_joined_motion_falls_in_step(planned):
     assert pre.vertex[0] == inst.n - 1 and pre.arrive[0] == 103.0
     assert j.t_join >= 103.0 + inst.distance[inst.n - 1, pre.vertex[-1]] - 1e-9
     assert j.t_join - 103.0 <= inst.distance.max() + T  # never waits more than a period after arriving
+
+
+def test_folded_history_gives_the_same_stats_as_the_full_record():
+    """LatencyTracker.fold (bounded history) against the tracker that keeps every visit: random visits with
+    overlaps, folds at random points behind the newest visit, every ``since``."""
+    rng = np.random.default_rng(0)
+    for trial in range(100):
+        n, N = 3, 60
+        v = rng.integers(0, n, N)
+        a = np.sort(rng.uniform(0, 100, N))
+        d = a + rng.uniform(0, 3, N)
+        full, fo = LatencyTracker(n), LatencyTracker(n)
+        archived = []
+        for k in range(N):
+            full.add(v[k], a[k], d[k])
+            fo.add(v[k], a[k], d[k])
+            if k % 7 == 6:
+                archived += fo.fold(a[k] - rng.uniform(0, 10))
+        for since in (-np.inf, 0, 20, 50, 90):
+            s1, s2 = full.stats(110, since), fo.stats(110, since)
+            for key in ("max", "current", "visits", "last"):
+                np.testing.assert_allclose(s1[key], s2[key], err_msg=f"{trial} {since} {key}")
+        assert len(fo) == N and len(archived) + len(fo.vertex) == N
+        assert len(fo.vertex) < N  # something was forgotten

@@ -34,7 +34,8 @@ def test_rogue_plan_and_robot_lost_change_nothing(ros, tmp_path, with_key):
         P("robot_id", k), *kp])) for k in range(3)]
     monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[P("loss_timeout", 1e9), *kp]))
     genuine = ros.listen(topics.PLAN, qos=latched_qos())
-    assert ros.spin_until(lambda: monitor.plan is not None and all(r.segments for r in robots) and genuine)
+    assert ros.spin_until(lambda: monitor.plan is not None and monitor.inst is not None
+                          and all(r.segments for r in robots) and genuine)
     inst = monitor.inst
     assert planner.plan.plan_id == 0
 

@@ -151,6 +151,7 @@ def test_bad_odometry_far_goal_and_a_silent_base(ros):
     r0, b0 = add_base_robot(ros, 0)
     r1, _ = add_base_robot(ros, 1, sim=False, stall_timeout=30.0)  # nobody drives robot 1's base
     status = ros.listen(topics.STATUS, qos=stream_qos())
+    visits = ros.listen(topics.VISITS, qos=stream_qos())  # a reader: robots hold their visits while none is matched
     keep = publish_world(ros, inst, [walk, TimedWalk([2, 3, 0, 1], [0.0] * 4)])  # noqa: F841
     assert ros.spin_until(lambda: r0.base.keeper is not None and r1.base.keeper is not None
                           and b0.inst is not None, timeout=20)
@@ -181,4 +182,4 @@ def test_bad_odometry_far_goal_and_a_silent_base(ros):
     st = next(e for e in ev if e["event"] == "stalled")
     assert st["data"]["reason"] == "no odometry" and st["time"] >= 30.0
     assert not any(e["event"] == "stalled" and e["data"]["robot"] == 0 for e in ev)  # robot 0 is fine
-    assert b0.rejected == 2 and r0.sent >= 3  # robot 0 kept going
+    assert b0.rejected == 2 and r0.sent >= 3 and len(visits) >= 3  # robot 0 kept going

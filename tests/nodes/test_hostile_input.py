@@ -24,6 +24,7 @@ import rclpy
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.context import Context
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
@@ -59,6 +60,8 @@ def fingerprint(obj: Any, depth: int = 0) -> Any:
         return (type(obj).__name__, tuple(fingerprint(v, depth + 1) for v in obj))
     if isinstance(obj, (set, frozenset)):
         return ("set", tuple(sorted(repr(v) for v in obj)))
+    if isinstance(obj, Node):  # a node another object refers to (e.g. the monitor's MonitorLiveness): a handle
+        return type(obj).__name__
     mod = type(obj).__module__ or ""
     if type(obj).__name__ == "StochasticModel":  # derived from the instance (fingerprinted itself), and large
         return "StochasticModel"

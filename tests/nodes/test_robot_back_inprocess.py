@@ -1,5 +1,6 @@
-"""Walk plans at node level: a robot that stalls is lost and the rest re-plan; when it is heard again it
-is back and the full team re-plans.  The re-plans' latencies are held against the reference simulation."""
+"""Walk plans at node level: a robot that stalls (alive, but stuck) is lost and the rest re-plan; when it
+is heard again it is back and the full team re-plans.
+The re-plans' latencies are held against the reference simulation."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def test_lost_robot_back_and_both_replans(ros):
     robots = [ros.add(RobotNode(context=ros.context, node_name=f"robot_{k}", parameter_overrides=[P("robot_id", k)]))
               for k in range(3)]
     monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
-        P("report_period", 1e9), P("loss_timeout", 60.0)]))
+        P("report_period", 1e9), P("loss_timeout", 60.0), P("stuck_timeout", 1.5)]))
     plans = ros.listen(topics.PLAN, latched_qos())
     status = ros.listen(topics.STATUS, stream_qos())
     assert ros.spin_until(lambda: monitor.plan is not None and all(r.segments for r in robots))
@@ -37,11 +38,16 @@ def test_lost_robot_back_and_both_replans(ros):
 
     ros.run_clock(100.0, dt=5.0)
     assert events("robot_lost") == []
-    ros.pause(robots[2])  # robot 2 stalls: no visit, no heartbeat
+    ros.pause(robots[2])  # robot 2 stalls: no visit, no heartbeat, no progress (its DDS participant lives on)
+    ros.run_clock(110.0, dt=5.0)
+    assert events("robot_lost") == []
+    ros.spin(2.5)  # alive but stuck: its progress stands still for more than stuck_timeout wall s
     ros.run_clock(250.0, dt=5.0)
     lost = events("robot_lost")
-    assert [e["data"]["robot"] for e in lost] == [2], lost
-    assert 100.0 + 60.0 - 10.0 <= lost[0]["time"] <= 100.0 + 60.0 + 15.0  # its last visit, + the timeout
+    assert [e["data"]["robot"] for e in lost] == [2], [e["data"] for e in lost]
+    # stuck_timeout < lease: found stuck, unless its lease (renewed only by writes between nodes of one
+    # process, see liveness_ros.ProgressPublisher) ran out first
+    assert lost[0]["data"]["reason"].startswith(("stuck", "liveliness")) and 105.0 <= lost[0]["time"] <= 115.0, lost
     assert ros.spin_until(lambda: any(Plan.from_json(p).plan_id == 1 for p in plans))
     p1 = next(Plan.from_json(p) for p in plans if Plan.from_json(p).plan_id == 1)
     assert sorted(r.robot for r in p1.robots) == [0, 1]
@@ -56,6 +62,7 @@ def test_lost_robot_back_and_both_replans(ros):
     ros.run_clock(300.0, dt=5.0)
     back = events("robot_back")
     assert [e["data"]["robot"] for e in back] == [2], back
+    assert ros.spin_until(lambda: len(events("replan")) >= 2)  # debounced: replan_window wall s after the change
     replans = events("replan")
     assert [e["data"]["robots"] for e in replans] == [[0, 1], [0, 1, 2]], replans
     assert ros.spin_until(lambda: any(Plan.from_json(p).plan_id == 2 for p in plans))

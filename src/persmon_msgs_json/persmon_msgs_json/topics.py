@@ -9,3 +9,11 @@ TOKEN = "/persmon/token"
 STATUS = "/persmon/status"
 PARAMS = "/persmon/params"
 CLOCK = "/clock"
+# one topic per reporter (DDS liveliness is per writer): robot_<id> and monitor publish the
+# simulated time they have processed (``status`` ``progress``)
+PROGRESS = "/persmon/progress"
+
+
+def progress_topic(name: str) -> str:
+    """``/persmon/progress/<name>``, e.g. ``robot_3`` or ``monitor``."""
+    return f"{PROGRESS}/{name}"

@@ -50,7 +50,12 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robots", type=int, default=0, help="robots (default: fewest meeting every r(v))")
     p.add_argument("--duration", type=float, default=0.0,
                    help="simulated seconds (default: 3 x the time each vertex's visit pattern takes to repeat, >= 600)")
-    p.add_argument("--speed", type=float, default=60.0, help="simulated seconds per wall second")
+    p.add_argument("--speed", type=_speed, default=60.0,
+                   help="simulated seconds per wall second; 'max': as fast as the nodes keep up (--pace lockstep)")
+    p.add_argument("--pace", default="", choices=["", "free", "lockstep"],
+                   help="clock pace: free (default) or lockstep (never more than --window ahead of the nodes' "
+                        "progress; the default with --speed max)")
+    p.add_argument("--window", type=float, default=200.0, help="lockstep: sim s the clock may run ahead")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=None,
                    help="wall seconds before giving up (default: 1.5 x duration / speed + 60 s for start-up)")
@@ -60,6 +65,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", action="store_true",
                    help="also record every persmon topic, /clock, the markers and poses as a rosbag2 bag "
                         "(MCAP) in <out>/bag (see persmon evaluate-bag, persmon export)")
+    p.add_argument("--drain-timeout", type=float, default=60.0,
+                   help="wall s to wait, after the clock stopped, for the monitor to hold every visit")
     b = p.add_argument_group("driving bases (walks): robots send goal_pose / read odom of a base_sim each")
     b.add_argument("--motion", default="ideal", choices=["ideal", "base"],
                    help="ideal: positions are a function of time; base: drive simulated bases with schedule keeping")
@@ -75,6 +82,41 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                         "'python -m persmon_msgs_json.auth FILE')")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
+
+
+def _speed(text: str) -> float:
+    """``--speed``: a positive number, or ``max`` (0: unlimited, lockstep)."""
+    if text == "max":
+        return 0.0
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'max', got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number > 0 or 'max', got {text!r}")
+    return v
+
+
+def pace_args(args: argparse.Namespace) -> dict:
+    """The clock's pace and window for ``patrol_nodes`` (``--speed max`` needs lockstep)."""
+    pace = args.pace or ("lockstep" if args.speed == 0 else "free")
+    if args.speed == 0 and pace != "lockstep":
+        raise SystemExit("persmon demo: --speed max needs --pace lockstep")
+    return {"pace": pace, "window": float(args.window)}
+
+
+def wait_caught_up(out: Path, stop_at: float, timeout: float) -> bool:
+    """After the clock stopped: until the monitor's summary says every robot's visits up to ``stop_at`` are in."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            s = json.loads((out / "summary.json").read_text())
+            if s["time"] >= stop_at and (s.get("liveness") or {}).get("caught_up"):
+                return True
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        time.sleep(0.2)
+    return False
 
 
 def _env() -> dict[str, str]:
@@ -192,6 +234,8 @@ def _sim_time(out: Path) -> float:
 def default_timeout(duration: float, speed: float) -> float:
     """Wall seconds a run of ``duration`` sim s at ``speed`` x may take: 1.5 x the nominal time
     (a loaded machine runs the clock late) plus 60 s for the processes to come up and stop."""
+    if speed <= 0:  # --speed max (lockstep): as fast as the nodes go; allow 50x on a loaded machine
+        return duration / 50.0 + 60.0
     return 1.5 * duration / speed + 60.0
 
 
@@ -219,7 +263,7 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
     # every node but the clock first; the clock starts once they all hold the plan, so no robot
     # misses the start of simulated time however slowly its process comes up
     procs += launch([s for s in specs if s.executable != "clock"], out)
-    if not wait_ready(out, specs, timeout=min(60.0, args.timeout)):
+    if not wait_ready(out, specs, timeout=min(180.0, args.timeout)):
         print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
         return 1
     procs += launch([s for s in specs if s.executable == "clock"], out)
@@ -240,7 +284,7 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
         if time.monotonic() - t0 > args.timeout:
             speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
             print(f"persmon demo: timed out after {args.timeout:g} wall s at simulated t~{_sim_time(out):g} of "
-                  f"{stop_at:g} ({speed:g}x): the run was cut short there and the results below cover only "
+                  f"{stop_at:g} ({speed or 'max'}x): the run was cut short there and the results below cover only "
                   f"that part; pass a larger --timeout (or --speed) to finish it", file=sys.stderr)
             return 1
         dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
@@ -248,7 +292,9 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
             print(f"persmon demo: node(s) exited early: {dead} (see {out / 'logs'})", file=sys.stderr)
             return 1
         time.sleep(0.2)
-    time.sleep(1.0)  # let the last visits reach the monitor
+    if not wait_caught_up(out, stop_at, timeout=args.drain_timeout):
+        print(f"persmon demo: the monitor did not hold every visit within {args.drain_timeout:g} s "
+              f"(the machine cannot keep up)", file=sys.stderr)
     return 0
 
 
@@ -310,12 +356,13 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
                          estimate=args.online, record=prepare_record(args, out), viz=want_viz(args),
+                         **pace_args(args),
                          monitor_params={"change_at": float(args.change_at),
                                          "change_psi_factor": float(args.change_psi),
                                          "change_duration_factor": float(args.change_duration)},
                          team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
-          f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed:g}x",
+          f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed or 'max'}x",
           flush=True)
     code, s = run_processes(args, specs, out, robots)
     if s is None:
@@ -506,14 +553,15 @@ def run_demo(args: argparse.Namespace) -> int:
     base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
                          stop_at=duration, output_dir=str(out.resolve()),
-                         report_period=duration / (100 if args.lose_robot is not None else 20),
+                         report_period=duration / (100 if args.lose_robot is not None else 20), **pace_args(args),
                          motion=args.motion, base_params=base_params, planner_params=planner_params,
                          # a base silent for 2 wall s counts as stalled, however fast the clock runs
-                         robot_params={k: {"stall_timeout": max(60.0, 2 * args.speed)} for k in range(robots)}
+                         robot_params={k: {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0))}
+                                       for k in range(robots)}
                          if args.motion == "base" else None, team_key_file=_key_path(args),
                          record=prepare_record(args, out), viz=want_viz(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
-          f"{duration:g} sim s at {args.speed:g}x, motion {args.motion}"
+          f"{duration:g} sim s at {args.speed or 'max'}x, motion {args.motion}"
           + (f" (speed_cv {noise.speed_cv:g}, stop_rate {noise.stop_rate:g}, stop_mean {noise.stop_mean:g})"
              if args.motion == "base" else "") + f"; {len(specs)} processes", flush=True)
     code, summary = run_processes(args, specs, out, robots)

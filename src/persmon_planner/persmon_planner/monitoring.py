@@ -23,6 +23,12 @@ class LatencyTracker:
     depart: list[float] = field(default_factory=list)
     robot: list[int] = field(default_factory=list)
     plan: list[int] = field(default_factory=list)
+    # folded history (``fold``): per vertex the visits no longer kept and the staircase of gaps
+    # (start, length), each longer than every later folded gap, so "max over gaps starting >= since"
+    # stays exact for any ``since``
+    folded_count: np.ndarray | None = None
+    stairs: dict[int, list[tuple[float, float]]] = field(default_factory=dict)
+    boundary: float = -np.inf  # visits arriving before it have been folded
 
     def add(self, vertex: int, arrive: float, depart: float, robot: int = 0, plan_id: int = 0) -> None:
         self.vertex.append(int(vertex))
@@ -32,7 +38,43 @@ class LatencyTracker:
         self.plan.append(int(plan_id))
 
     def __len__(self) -> int:
-        return len(self.vertex)
+        return len(self.vertex) + (int(self.folded_count.sum()) if self.folded_count is not None else 0)
+
+    def fold(self, before: float) -> list[tuple[int, float, float, int, int]]:
+        """Bounded history: forget the visits arriving before ``before`` but the last one of each vertex,
+        keeping their gaps in ``stairs`` (stats stay exact) and their count.  Returns the forgotten
+        visits (vertex, arrive, depart, robot, plan) in arrival order, for an archive.  Visits arriving
+        later than ``before`` but dated earlier must not come afterwards (choose ``before`` well behind)."""
+        if before <= self.boundary or not self.vertex:
+            return []
+        v, a, d = np.asarray(self.vertex), np.asarray(self.arrive), np.asarray(self.depart)
+        order = np.lexsort((a, v))
+        vs, as_, cm_v, starts = merged_visits(v, a, d)
+        old = as_ < before
+        last_old = old & ~np.r_[(vs[1:] == vs[:-1]) & old[1:], False]  # the last old visit of each vertex
+        if self.folded_count is None:
+            self.folded_count = np.zeros(self.n, dtype=int)
+        gap_end = old[1:] & ~starts[1:]  # gaps between two old visits
+        for k in np.nonzero(gap_end)[0]:
+            st, g = float(cm_v[k]), float(as_[k + 1] - cm_v[k])
+            stairs = self.stairs.setdefault(int(vs[k]), [])
+            while stairs and stairs[-1][1] <= g:
+                stairs.pop()
+            stairs.append((st, g))
+        drop = old & ~last_old
+        np.add.at(self.folded_count, vs[drop], 1)
+        keep_sorted = ~drop
+        idx = order[keep_sorted]
+        d_keep = np.where(last_old, cm_v, d[order])[keep_sorted]  # a kept last visit carries the running max
+        out = [(int(self.vertex[k]), self.arrive[k], self.depart[k], self.robot[k], self.plan[k])
+               for k in sorted(order[drop], key=lambda k: self.arrive[k])]
+        self.vertex = [self.vertex[k] for k in idx]
+        self.arrive = [self.arrive[k] for k in idx]
+        self.depart = [float(x) for x in d_keep]
+        self.robot = [self.robot[k] for k in idx]
+        self.plan = [self.plan[k] for k in idx]
+        self.boundary = before
+        return out
 
     def stats(self, now: float, since: float = -np.inf) -> dict[str, np.ndarray]:
         """Per vertex: ``max`` gap among the gaps that start (a departure) at or after ``since``
@@ -55,6 +97,12 @@ class LatencyTracker:
             ends = np.r_[np.nonzero(starts)[0][1:] - 1, len(v) - 1]
             last[v[ends]] = cm[ends]
             cur = np.where(np.isnan(last), np.nan, np.maximum(now - last, 0.0))
+        if self.folded_count is not None:
+            cnt = cnt + self.folded_count
+            for j, stairs in self.stairs.items():
+                g = [gap for st, gap in stairs if st >= since]
+                if g:
+                    mx[j] = max(g[0], 0.0) if np.isnan(mx[j]) else max(mx[j], g[0])
         return {"max": mx, "current": cur, "visits": cnt, "last": last}
 
 

@@ -57,6 +57,8 @@ def patrol_nodes(
     event_rate: float = 1.0,
     estimate: bool = False,
     monitor_params: dict[str, Any] | None = None,
+    pace: str = "free",
+    window: float = 100.0,
     motion: str = "ideal",
     base_params: dict[str, Any] | None = None,
     planner_params: dict[str, Any] | None = None,
@@ -65,6 +67,8 @@ def patrol_nodes(
     record: str = "",
 ) -> list[NodeSpec]:
     """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
+    ``pace``/``window``: the clock's (``lockstep``: never more than ``window`` sim s ahead of the robots'
+    and the monitor's progress; ``speed`` 0 = as fast as that allows).
 
     ``motion="base"``: robot k and a ``base_sim`` (``base_params``: speed_cv, stop_rate, stop_mean,
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``.
@@ -83,14 +87,16 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, every robot (and its base), viz and recorder listen to /clock
-                  "wait_for": robots * (2 if base else 1) + 2 + len(extra)}),
+                  "wait_for": robots * (2 if base else 1) + 2 + len(extra),
+                  "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
                   **(planner_params or {})}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
-                  "estimate": bool(estimate), **(monitor_params or {})}),
+                  "estimate": bool(estimate), "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
+                  **(monitor_params or {})}),
     ]
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),

@@ -177,9 +177,9 @@ class BaseMotion:
 
     def publish_visit(self, v) -> None:
         node = self.node
-        node.outbox.append(wrap_for(node, topics.VISITS, Visit(
+        node.outbox.append((wrap_for(node, topics.VISITS, Visit(
             robot=node.robot_id, vertex=node.inst.ids[v.vertex], arrive=float(v.arrive), depart=float(v.depart),
-            plan_id=v.plan_id)))
+            plan_id=v.plan_id)), float(v.arrive)))
         node.last_vertex, node.last_depart = v.vertex, float(v.depart)
         node.flush()
 

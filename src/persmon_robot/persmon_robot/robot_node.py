@@ -22,6 +22,7 @@ from persmon_msgs_json import MessageError, Plan, Status, Token, Visit, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
+from persmon_planner.nodes.liveness_ros import DEFAULT_LEASE, ProgressPublisher
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
@@ -44,11 +45,13 @@ class RobotNode(Node):
     ``distributed`` (Markov plans: improve the team's chains by token passing, thesis 4.7) with
     ``objective`` (random|adversarial-time|adversarial-vertex), ``token_timeout``,
     ``switch_delay``, ``chain_search`` (see persmon_robot.token_ring) and ``alive_timeout`` (sim s
-    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)).
+    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)); ``lease``
+    (wall s, DDS liveliness of its progress topic ``/persmon/progress/robot_<id>``, which carries the
+    simulated time up to which every visit has been published, and how many were).
     ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
     through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion).
     ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
-    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` has been matched yet."""
+    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` is matched."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -87,9 +90,11 @@ class RobotNode(Node):
         self.segments: list[tuple[float, Any, int]] = []  # (start, motion or None, plan_id)
         self.t_done = 0.0
         self.sent = 0
-        self.outbox: deque[String] = deque()
+        self.outbox: deque[tuple[String, float]] = deque()  # (visit, its arrival time)
         self.outbox_limit = int(self.declare_parameter("outbox_limit", 100_000).value)
         self.had_reader = False
+        self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
+                                          float(self.declare_parameter("lease", DEFAULT_LEASE).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.base = None
@@ -262,11 +267,13 @@ class RobotNode(Node):
     def flush(self, limit: int = 100) -> None:
         """Publish queued visits in order; a full DDS queue (a slow reader under KEEP_ALL) makes
         ``publish`` fail, and the rest wait for the next tick, so no visit is lost or reordered.
-        Until a reader is matched at all they wait too (a base's first arrival at its start vertex can
-        come before DDS has matched the monitor); at most ``outbox_limit`` wait, the oldest dropped."""
+        While no reader is matched they wait too: before the first one (a base's first arrival at its
+        start vertex can come before DDS has matched the monitor) and after the readers are gone (a
+        link cut for longer than the DDS participant lease), and go out when a reader is matched
+        (again); at most ``outbox_limit`` wait, the oldest dropped."""
         from rclpy._rclpy_pybind11 import RCLError
 
-        if self.outbox and not self.had_reader:
+        if self.outbox:
             if self.visit_pub.get_subscription_count() == 0:
                 while len(self.outbox) > self.outbox_limit:
                     self.outbox.popleft()
@@ -278,7 +285,7 @@ class RobotNode(Node):
         k = 0
         while self.outbox and k < limit:
             try:
-                self.visit_pub.publish(self.outbox[0])
+                self.visit_pub.publish(self.outbox[0][0])
             except RCLError as exc:
                 self.get_logger().warning(f"robot {self.robot_id}: visit queue full ({exc}); "
                                           f"{len(self.outbox)} visits wait", throttle_duration_sec=5.0)
@@ -286,6 +293,11 @@ class RobotNode(Node):
             self.outbox.popleft()
             self.sent += 1
             k += 1
+
+    def report_progress(self, t: float) -> None:
+        """Processed up to ``t``; every visit published (``sent`` of them) up to ``complete``, which stops
+        at the first visit still waiting in the outbox."""
+        self.progress.publish(t, sent=self.sent, complete=min(t, self.outbox[0][1]) if self.outbox else t)
 
     def on_tick(self) -> None:
         t = now_s(self)
@@ -308,12 +320,14 @@ class RobotNode(Node):
             self.base.step(t)
             self.t_done = max(self.t_done, t)
             self.flush()
+            self.report_progress(t)
             # a segment is done with once the keeper has pulled its planned visits
             while len(self.segments) > 1 and self.base.keeper is not None and \
                     self.segments[1][0] <= self.base.keeper.horizon:
                 self.segments.pop(0)
             return
         if t <= self.t_done or not self.segments:
+            self.report_progress(t)
             return
         for k, (s, motion, pid) in enumerate(self.segments):
             e = self.segments[k + 1][0] if k + 1 < len(self.segments) else float("inf")
@@ -322,12 +336,14 @@ class RobotNode(Node):
                 continue
             b = motion.visits(lo, hi)
             for v, a, d in zip(b.vertex, b.arrive, b.depart):
-                self.outbox.append(wrap_for(self, topics.VISITS, Visit(
-                    robot=self.robot_id, vertex=self.inst.ids[int(v)], arrive=float(a), depart=float(d), plan_id=pid)))
+                self.outbox.append((wrap_for(self, topics.VISITS, Visit(
+                    robot=self.robot_id, vertex=self.inst.ids[int(v)], arrive=float(a), depart=float(d),
+                    plan_id=pid)), float(a)))
                 self.last_vertex, self.last_depart = int(v), float(d)
         self.t_done = t
         self.flush()
         self.publish_pose(t)
+        self.report_progress(t)
         # drop segments entirely in the past
         while len(self.segments) > 1 and self.segments[1][0] <= self.t_done:
             self.segments.pop(0)

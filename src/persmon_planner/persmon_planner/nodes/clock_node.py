@@ -1,15 +1,43 @@
-"""persmon-clock: publishes simulated time on /clock at a wall ``rate`` and a ``speed``-up."""
+"""persmon-clock: publishes simulated time on /clock at a wall ``rate`` and a ``speed``-up.
+
+With ``pace:=lockstep`` it never runs more than ``window`` simulated seconds ahead of the
+progress the robots and the monitor report (``/persmon/progress/<name>``, see
+``liveness_ros``), so a speed the machine cannot keep up with slows the clock down instead of
+making the nodes fall behind.  ``speed:=0`` (lockstep only) is "as fast as possible".
+"""
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from persmon_msgs_json import topics
+from persmon_msgs_json import Status, topics
 
 from .common import spin_node
+from .liveness_ros import DEFAULT_LEASE, subscribe_progress
+
+
+@dataclass
+class Reporter:
+    alive: bool | None = None
+    progress: float | None = None
+    wall: float = 0.0  # wall time the progress last advanced
+
+
+def lockstep_target(t: float, reporters: dict[str, Reporter], window: float, wall: float,
+                    stall_timeout: float) -> float:
+    """The furthest the clock may go from ``t``: ``window`` past the slowest reporter that counts.
+
+    A reporter counts while DDS says it is alive and it is not stalled: one whose progress has not
+    moved for ``stall_timeout`` wall s while it holds the clock back is left behind (the monitor
+    declares it stuck), so one hung node cannot stop time for the others.  Never below ``t``."""
+    counted = [p.progress for p in reporters.values()
+               if p.alive is not False and p.progress is not None
+               and not (wall - p.wall > stall_timeout and p.progress + window <= t)]
+    return max(t, min(counted) + window) if counted else t
 
 
 class ClockNode(Node):
@@ -18,7 +46,10 @@ class ClockNode(Node):
     Parameters: ``rate`` (Hz, wall), ``speed``, ``start`` (sim s), ``stop_at`` (sim s; the node
     exits after publishing it, 0 = run forever), ``wait_for`` (time stands still at ``start``
     until this many subscribers are matched on /clock, so no node misses the start of time
-    however slowly DDS discovery goes).
+    however slowly DDS discovery goes), ``pace`` (``free`` or ``lockstep``), ``window`` (sim s,
+    lockstep), ``participants`` (progress reporters to hear before time starts; at ``stop_at`` the
+    clock also waits, up to ``drain_timeout`` wall s, until every live reporter has reached it),
+    ``lease`` and ``stall_timeout`` (wall s).
     """
 
     def __init__(self, **kwargs) -> None:
@@ -28,31 +59,104 @@ class ClockNode(Node):
         self.start = float(self.declare_parameter("start", 0.0).value)
         self.stop_at = float(self.declare_parameter("stop_at", 0.0).value)
         self.wait_for = int(self.declare_parameter("wait_for", 0).value)
-        if self.rate <= 0 or self.speed <= 0:
-            raise ValueError(f"rate and speed must be > 0 (rate={self.rate}, speed={self.speed})")
+        self.pace = str(self.declare_parameter("pace", "free").value)
+        self.window = float(self.declare_parameter("window", 100.0).value)
+        self.participants = int(self.declare_parameter("participants", 0).value)
+        self.lease = float(self.declare_parameter("lease", DEFAULT_LEASE).value)
+        self.stall_timeout = float(self.declare_parameter("stall_timeout", 10.0).value)
+        self.drain_timeout = float(self.declare_parameter("drain_timeout", 30.0).value)
+        if self.pace not in ("free", "lockstep"):
+            raise ValueError(f"pace must be 'free' or 'lockstep', got {self.pace!r}")
+        if self.rate <= 0 or self.speed < 0 or (self.speed == 0 and self.pace == "free"):
+            raise ValueError(f"rate must be > 0 and speed > 0 (or 0 with pace lockstep); rate={self.rate}, "
+                             f"speed={self.speed}")
+        if self.pace == "lockstep" and not self.window > 0:
+            raise ValueError(f"window must be > 0, got {self.window}")
         self.pub = self.create_publisher(Clock, topics.CLOCK, 10)
+        self.reporters: dict[str, Reporter] = {}
+        self.subs: dict[str, object] = {}
         self.t0 = time.monotonic()
+        self.t = self.start
+        self.last_wall = self.t0
+        self.started = False
         self.done = False
+        self.drain_since: float | None = None
+        self.max_lag = 0.0
         self.timer = self.create_timer(1.0 / self.rate, self.tick)
-        self.get_logger().info(f"clock: {self.speed}x at {self.rate} Hz, stop_at={self.stop_at or 'never'}")
+        if self.participants:
+            self.discover()
+            self.discovery = self.create_timer(0.5, self.discover)
+        self.get_logger().info(f"clock: {self.pace}, {self.speed or 'max'}x at {self.rate} Hz, "
+                               f"stop_at={self.stop_at or 'never'}")
 
+    # ------------------------------------------------------------------ progress reporters
+    def discover(self) -> None:
+        prefix = topics.PROGRESS + "/"
+        for name, _types in self.get_topic_names_and_types():
+            if name.startswith(prefix) and name not in self.subs:
+                rep = self.reporters[name] = Reporter()
+                self.subs[name] = subscribe_progress(
+                    self, name[len(prefix):], lambda st, r=rep: self.on_progress(r, st),
+                    lambda alive, r=rep: setattr(r, "alive", alive), self.lease)
+
+    def on_progress(self, rep: Reporter, st: Status) -> None:
+        if rep.progress is None or st.time > rep.progress:
+            rep.progress, rep.wall = st.time, time.monotonic()
+
+    def heard(self) -> int:
+        return sum(p.progress is not None and p.alive is not False for p in self.reporters.values())
+
+    # ------------------------------------------------------------------ time
     def sim_now(self) -> float:
         return self.start + (time.monotonic() - self.t0) * self.speed
 
+    def advance(self) -> float:
+        wall = time.monotonic()
+        dt, self.last_wall = wall - self.last_wall, wall
+        if self.pace == "free":
+            return self.sim_now()
+        if self.heard() < self.participants:
+            return self.t
+        target = lockstep_target(self.t, self.reporters, self.window, wall, self.stall_timeout)
+        return target if self.speed == 0 else min(self.t + self.speed * dt, target)
+
     def tick(self) -> None:
-        if self.wait_for and self.pub.get_subscription_count() < self.wait_for:
-            self.t0 = time.monotonic()  # hold time at `start`
-        elif self.wait_for:
+        if not self.started:
+            if self.wait_for and self.pub.get_subscription_count() < self.wait_for:
+                self.t0 = self.last_wall = time.monotonic()  # hold time at `start`
+                self.publish(self.t)
+                return
             self.get_logger().info(f"clock: {self.pub.get_subscription_count()} subscribers, starting")
-            self.wait_for = 0
-        t = self.sim_now()
-        if self.stop_at and t >= self.stop_at:
-            t = self.stop_at
-            self.done = True
-        self.pub.publish(clock_message(t))
-        if self.done:
-            self.get_logger().info(f"clock: reached stop_at={self.stop_at}")
+            self.started = True
+            self.t0 = self.last_wall = time.monotonic()
+        if not self.done:
+            self.t = max(self.t, self.advance())
+            if self.stop_at and self.t >= self.stop_at:
+                self.t = self.stop_at
+                self.done = True
+                self.drain_since = time.monotonic()
+        live = [p.progress for p in self.reporters.values() if p.alive is not False and p.progress is not None]
+        if live:
+            self.max_lag = max(self.max_lag, self.t - min(live))
+        self.publish(self.t)
+        if self.done and self.drained():
+            self.get_logger().info(f"clock: reached stop_at={self.stop_at}; largest lag of a reporter "
+                                   f"{self.max_lag:g} sim s")
             raise SystemExit(0)
+
+    def drained(self) -> bool:
+        """At ``stop_at``: every live reporter got there (or ``drain_timeout`` passed)."""
+        if not self.participants:
+            return True
+        late = [n for n, p in self.reporters.items()
+                if p.alive is not False and (p.progress is None or p.progress < self.stop_at)]
+        if late and time.monotonic() - self.drain_since > self.drain_timeout:
+            self.get_logger().warning(f"clock: {late} did not reach stop_at within {self.drain_timeout:g} wall s")
+            return True
+        return not late
+
+    def publish(self, t: float) -> None:
+        self.pub.publish(clock_message(t))
 
 
 def clock_message(t: float) -> Clock:

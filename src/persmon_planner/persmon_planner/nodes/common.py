@@ -135,7 +135,8 @@ def latched_reader(qos):
     return qos
 
 
-def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos) -> object:
+def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos, drain: int = 0,
+                   **kwargs) -> object:
     """Subscribe to JSON messages of type ``cls``; whatever arrives, the node survives.
 
     A message that fails the size limits, decoding, authentication or the schema, or that the
@@ -144,6 +145,11 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
     counts in it).  Any other exception from the callback is a bug: counted under ``errors`` and
     logged at error level with its traceback, and the message is dropped.  A callback that
     rejects a message must do so before changing any state.
+
+    ``kwargs`` go to ``create_subscription`` (e.g. ``event_callbacks``).  ``drain``: after each
+    message, also handle up to this many more that are already queued (one executor round costs
+    O(entities of the node); a busy stream such as the visits would otherwise be read one
+    message per round).
     """
     g = guard(node)
     log = node.get_logger()
@@ -189,7 +195,19 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
             return
         g.count(topic, "accepted")
 
-    sub = node.create_subscription(String, topic, _cb, latched_reader(qos))
+    def _drain(msg: String) -> None:
+        _cb(msg)
+        for _ in range(drain):
+            try:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - shutting down (invalid context): the executor stops anyway
+                return
+            if got is None:
+                return
+            _cb(got[0])
+
+    sub = node.create_subscription(String, topic, _drain if drain else _cb, latched_reader(qos), **kwargs)
     sub.persmon_guard = g  # type: ignore[attr-defined]
     return sub
 

@@ -7,7 +7,6 @@ logs a summary at shutdown.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 from typing import Any
@@ -33,10 +32,12 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..detections import EventBook
 from ..instance import instance_from_dict
-from ..monitoring import LatencyTracker, RobotWatch, expected_gaps
+from ..monitoring import LatencyTracker, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
 from ..stochastic.model import check_team_view
+from ..visit_log import VisitCsv
 from .common import guard, log_at_shutdown, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .liveness_ros import DEFAULT_LEASE, MonitorLiveness
 
 
 def _num(x: float) -> float | None:
@@ -48,9 +49,15 @@ class MonitorNode(Node):
     ``warmup`` (sim s; gaps of visits arriving earlier are not counted in the maximum);
     for Markov plans ``event_rate`` (events per sim s per unit psi; 0 = no events),
     ``event_seed`` and ``decision_lag`` (sim s a missed event waits for late visits);
-    ``loss_timeout`` (sim s without a visit before a robot is lost; 0 = from its plan, see
-    RobotWatch), ``replan`` (ask the planner for a new plan on a loss or return) and
-    ``replan_delay`` (sim s between the request and the new plan's start time); online estimation
+    loss detection (persmon_planner.liveness): ``lease`` (wall s, DDS liveliness of the robots'
+    progress topics), ``stuck_timeout`` (wall s without progress), ``join_timeout`` (wall s),
+    ``loss_timeout`` (sim s of a robot's own time without a visit; 0 = from its plan),
+    ``replan`` (ask the planner for a new plan on a loss or return), ``replan_window`` (wall s; one
+    re-plan per change of the live set within it), ``expected_lag`` (sim s of lag by design, e.g. a
+    lockstep clock's window, before a robot is reported behind) and
+    ``replan_delay`` (sim s between the request and the new plan's start time); ``history`` (sim s of
+    visits kept one by one for walk plans, older ones folded into per-vertex statistics; 0 = all);
+    online estimation
     (persmon_planner.online): ``estimate``, ``estimate_strength``, ``estimate_threshold`` and
     ``estimate_durations`` (also learn a duration scale per vertex, GapEstimator; else psi only,
     ArrivalEstimator); ``true_psi`` and ``true_duration_scale`` change the simulated truth mid-run, as
@@ -69,6 +76,16 @@ class MonitorNode(Node):
         self.loss_timeout = float(self.declare_parameter("loss_timeout", 0.0).value)
         self.replan = bool(self.declare_parameter("replan", True).value)
         self.replan_delay = float(self.declare_parameter("replan_delay", 5.0).value)
+        self.live = MonitorLiveness(self, lease=float(self.declare_parameter("lease", DEFAULT_LEASE).value),
+                                    stuck_timeout=float(self.declare_parameter("stuck_timeout", 10.0).value),
+                                    join_timeout=float(self.declare_parameter("join_timeout", 30.0).value),
+                                    timeout=self.loss_timeout,
+                                    window=float(self.declare_parameter("replan_window", 1.0).value),
+                                    expected_lag=float(self.declare_parameter("expected_lag", 0.0).value))
+        self.watch = self.live.watch
+        self.history = float(self.declare_parameter("history", 20000.0).value)
+        self.csv: VisitCsv | None = None
+        self.last_emit = 0.0
         self.estimate = bool(self.declare_parameter("estimate", True).value)
         self.est_strength = float(self.declare_parameter("estimate_strength", 50.0).value)
         self.est_threshold = float(self.declare_parameter("estimate_threshold", 0.25).value)
@@ -88,7 +105,6 @@ class MonitorNode(Node):
         self.est_cut = 0.0
         self.det_pub = self.create_publisher(String, topics.DETECTIONS, 10)
         self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
-        self.watch = RobotWatch(timeout=self.loss_timeout)
         self.status_log: list[dict[str, Any]] = []
         self.recovery: dict[str, Any] | None = None
         self.attacks: list[dict[str, Any]] = []
@@ -109,11 +125,11 @@ class MonitorNode(Node):
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
-            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos()),
+            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos(), drain=1000),
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos()),
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos()),
         ]
-        self.timer = self.create_timer(0.05, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.timer = self.create_timer(0.02, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # ------------------------------------------------------------------ inputs
     def on_instance(self, msg: InstanceMsg) -> None:
@@ -243,8 +259,7 @@ class MonitorNode(Node):
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
         self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
-        if self.watch.seen(v.robot, v.arrive, until=v.depart, now=now_s(self)):
-            self.robot_back(v.robot, v.arrive)
+        self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_status(self, st: Status) -> None:
         if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots
@@ -254,11 +269,10 @@ class MonitorNode(Node):
             self.attacks.append(self.parse_attack(st))
             return
         if st.event == "alive" and isinstance(st.data.get("robot"), int):
+            self.live.follow([st.data["robot"]])
             if isinstance(st.data.get("agent"), dict) and self.inst is not None:
                 self.adopt_entries(check_team_view({str(st.data["robot"]): st.data["agent"]}, self.inst.n,
                                                    "data.agent"))
-            if self.watch.seen(st.data["robot"], st.time, visit=False, now=now_s(self)):
-                self.robot_back(st.data["robot"], st.time)
 
     # ------------------------------------------------------------------ distributed local moves (4.7)
     def on_token(self, msg: Token) -> None:
@@ -343,7 +357,7 @@ class MonitorNode(Node):
         from ..plans import evaluate_walk_plan
 
         now = now_s(self)
-        self.watch.set_plan(expected_gaps(self.inst, plan), max(now, plan.start_time))
+        self.live.set_plan(expected_gaps(self.inst, plan), max(now, plan.start_time))
         if plan.plan_id > 0:
             self.recovery = {"plan_id": plan.plan_id, "start_time": plan.start_time,
                              "robots": sorted(r.robot for r in plan.robots)}
@@ -353,26 +367,9 @@ class MonitorNode(Node):
                 self.recovery["predicted"] = pred["latency"]
 
     def emit(self, event: str, now: float, **data: Any) -> None:
+        now = self.last_emit = max(now, self.last_emit)  # reported times never run backwards
         self.status_log.append({"event": event, "time": now, **data})
         publish_json(self, self.status_pub, Status(event=event, time=now, data=data))
-
-    def request_replan(self, now: float, reason: str) -> None:
-        robots = sorted((set(self.watch.limits) | self.watch.alive) - set(self.watch.lost))
-        if self.replan and robots:
-            self.emit("replan", now, robots=robots, start_time=now + self.replan_delay, reason=reason)
-
-    def robot_back(self, robot: int, now: float) -> None:
-        self.get_logger().warning(f"robot {robot} is back at t={now:g}")
-        self.emit("robot_back", now, robot=robot)
-        self.request_replan(now, f"robot {robot} back")
-
-    def check_robots(self, now: float) -> None:
-        lost = self.watch.check(now)
-        for r in lost:
-            self.get_logger().warning(f"robot {r} lost at t={now:g}: no visit since t={self.watch.last_seen.get(r)}")
-            self.emit("robot_lost", now, robot=r, last_visit=self.watch.last_seen.get(r))
-        if lost:
-            self.request_replan(now, f"robots {lost} lost")
 
     def recovery_stats(self, now: float) -> dict[str, Any] | None:
         """Steady-state latency after a re-plan: gaps that start once every robot can have joined
@@ -428,11 +425,15 @@ class MonitorNode(Node):
             self.change_at = 0.0  # once
             self.set_true_arrivals((self.inst.psi * self.change_psi).tolist())
             self.set_true_durations([self.change_duration] * self.inst.n)
+        self.live.tick(now)
         if self.inst is not None:
-            self.check_robots(now)
             self.check_attacks(now)
+        if self.output_dir and self.live.settled(now):
+            self.write_outputs(now)  # the clock stopped and every visit is in: the final state, on disk
         if now - self.last_report >= self.report_period:
             self.last_report = now
+            if self.tracker is not None:
+                self.fold_history(now)
             rep = self.report(now)
             if rep is not None:
                 publish_json(self, self.lat_pub, rep)
@@ -464,6 +465,7 @@ class MonitorNode(Node):
             "attacks": self.attack_results,
             "distributed": self.token_stats,
             "recovery": self.recovery_stats(now),
+            "liveness": self.live.summary(now),
             "plans": self.plans,
             "input": guard(self).summary(),
         }
@@ -473,12 +475,17 @@ class MonitorNode(Node):
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(self.summary(now, rep), indent=1) + "\n")
         if self.tracker is not None and self.inst is not None:
-            with open(out / "visits.csv", "w", newline="") as fh:
-                w = csv.writer(fh)
-                w.writerow(["robot", "vertex", "arrive", "depart", "plan_id"])
-                tr = self.tracker
-                for k in np.argsort(np.asarray(tr.arrive), kind="stable"):
-                    w.writerow([tr.robot[k], self.inst.ids[tr.vertex[k]], tr.arrive[k], tr.depart[k], tr.plan[k]])
+            self.csv = self.csv or VisitCsv(out / "visits.csv", self.inst.ids)
+            self.csv.write(self.tracker)
+
+    def fold_history(self, now: float) -> None:
+        """Bounded history for walk plans (Markov events and attacks read every visit): forget visits
+        older than ``history`` sim s; their gaps stay in the tracker's statistics, rows go to visits.csv."""
+        if self.history > 0 and self.plan is not None and self.plan.kind == "walks" and not self.attacks:
+            rows = self.tracker.fold(now - self.history)
+            if rows and self.output_dir:
+                self.csv = self.csv or VisitCsv(Path(self.output_dir) / "visits.csv", self.inst.ids)
+                self.csv.archive(rows)
 
     def on_shutdown(self) -> None:
         now = now_s(self)

@@ -1,0 +1,166 @@
+"""ROS wiring of ``persmon_planner.liveness``: progress topics with DDS liveliness, and the monitor's side.
+
+Each reporter (every robot, the monitor) publishes ``status`` ``progress`` messages (``time``: the
+simulated time it has processed; robots add ``sent``, the visits published so far) on its own
+topic ``/persmon/progress/<name>`` with liveliness AUTOMATIC and a lease of ``lease`` wall seconds.
+The lease is asserted by the DDS participant's own threads, so a process busy in Python stays
+alive; a killed process or a cut link lets it expire.  Measured with the PyPI Fast DDS wheels:
+the liveliness-changed event fires only when the *reader's* requested lease is finite, and it is
+the reader's lease that times the loss, so readers and writers take the same ``lease``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from persmon_msgs_json import Status, topics
+
+from ..liveness import Debouncer, LivenessWatch
+from .common import subscribe_json, wrap_for
+
+DEFAULT_LEASE = 2.0
+
+
+def progress_qos(lease: float = DEFAULT_LEASE):
+    """RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1 (only the newest progress matters, and a late reader such as
+    the clock discovering topics gets it), liveliness AUTOMATIC with ``lease`` wall s."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      liveliness=LivelinessPolicy.AUTOMATIC, liveliness_lease_duration=Duration(seconds=lease))
+
+
+class ProgressPublisher:
+    """Publishes ``progress`` on ``/persmon/progress/<name>`` when the processed time advances, at most
+    every ``period`` wall s (each message costs every reader an executor round), and at least every
+    ``lease / 3`` wall s while it is called, advance or not: between nodes of one process (one DDS
+    participant) Fast DDS renews an AUTOMATIC writer's liveliness only when it writes, so a clock
+    standing still for a lease would otherwise look like the death of every node in it."""
+
+    def __init__(self, node: Node, name: str, lease: float = DEFAULT_LEASE, period: float = 0.05) -> None:
+        self.node = node
+        self.topic = topics.progress_topic(name)
+        self.pub = node.create_publisher(String, self.topic, progress_qos(lease))
+        self.last = -float("inf")
+        self.period = period
+        self.wall = -float("inf")
+        self.keepalive = lease / 3.0
+
+    def publish(self, t: float, **data: Any) -> None:
+        if not math.isfinite(t):  # nothing processed yet (e.g. the monitor holding no visit of a robot)
+            return
+        wall = time.monotonic()
+        if (t > self.last and wall - self.wall >= self.period) or wall - self.wall >= self.keepalive:
+            self.last, self.wall = max(t, self.last), wall
+            self.pub.publish(wrap_for(self.node, self.topic, Status(event="progress", time=t, data=data)))
+
+
+def subscribe_progress(node: Node, name: str, on_progress: Callable[[Status], None],
+                       on_alive: Callable[[bool], None], lease: float = DEFAULT_LEASE):
+    """Progress of reporter ``name``; ``on_alive(alive)`` on every liveliness change of its writer."""
+    def cb(info) -> None:
+        on_alive(info.alive_count > 0)
+
+    return subscribe_json(node, Status, topics.progress_topic(name), on_progress, progress_qos(lease),
+                          event_callbacks=SubscriptionEventCallbacks(liveliness=cb))
+
+
+class MonitorLiveness:
+    """The monitor's loss detection: a LivenessWatch fed by the robots' progress topics, liveliness
+    events and visits; lost / back / behind as status events; re-plans debounced (``Debouncer``).
+
+    ``monitor`` provides ``emit(event, now, **data)``, ``replan`` (bool), ``replan_delay`` (sim s)
+    and a logger."""
+
+    def __init__(self, monitor: Node, *, lease: float, stuck_timeout: float, join_timeout: float,
+                 timeout: float, window: float, expected_lag: float = 0.0) -> None:
+        self.node = monitor
+        self.lease = lease
+        self.watch = LivenessWatch(stuck_timeout=stuck_timeout, join_timeout=join_timeout, timeout=timeout,
+                                   expected_lag=expected_lag)
+        self.debounce = Debouncer(window=window)
+        self.subs: dict[int, Any] = {}
+        self.own = ProgressPublisher(monitor, "monitor", lease)
+        self.behind = 0  # episodes of a robot lagging by more than its limit
+        self.still: tuple[float, float] = (-1.0, 0.0)  # (sim time, wall time it was first seen)
+        self.settled_at: float | None = None
+
+    def follow(self, robots) -> None:
+        """Subscribe to the progress of robots not followed yet."""
+        for r in robots:
+            r = int(r)
+            if r in self.subs:
+                continue
+            self.subs[r] = subscribe_progress(
+                self.node, f"robot_{r}",
+                lambda st, r=r: self.on_progress(r, st),
+                lambda alive, r=r: self.watch.liveliness(r, alive, time.monotonic()), self.lease)
+
+    def on_progress(self, r: int, st: Status) -> None:
+        sent, complete = st.data.get("sent", 0), st.data.get("complete", st.time)
+        if not isinstance(sent, int) or not isinstance(complete, (int, float)):
+            raise ValueError(f"progress of robot {r}: data.sent must be an int and data.complete a number")
+        self.watch.on_progress(r, st.time, sent, time.monotonic(), float(complete))
+
+    def set_plan(self, gaps: dict[int, float], now: float) -> None:
+        self.follow(gaps)
+        self.watch.set_plan(gaps, now, time.monotonic())
+        self.debounce.planned = frozenset(gaps)
+
+    def visit(self, robot: int, arrive: float, depart: float) -> None:
+        if robot not in self.subs:
+            self.follow([robot])
+        self.watch.on_visit(robot, arrive, depart, time.monotonic())
+
+    def tick(self, now: float) -> None:
+        wall = time.monotonic()
+        self.own.publish(min(now, self.watch.held_until()))  # the monitor's progress: visits held
+        log = self.node.get_logger()
+        changed = False
+        for kind, r, t, why in self.watch.check(now, wall):
+            st = self.watch.robots[r]
+            if kind == "lost":
+                log.warning(f"robot {r} lost at t={t:g}: {why}")
+                last = st.last_visit if st.last_visit > -float("inf") else None
+                self.node.emit("robot_lost", t, robot=r, last_visit=last, reason=why)
+                changed = True
+            elif kind == "back":
+                log.warning(f"robot {r} is back at t={t:g} ({why})")
+                self.node.emit("robot_back", t, robot=r)
+                changed = True
+            else:
+                self.behind += 1
+                log.warning(f"robot {r} is {why}", throttle_duration_sec=5.0)
+        if changed:
+            self.debounce.changed(wall)
+        robots = self.debounce.poll(self.watch.live() & (set(self.watch.limits) | set(self.subs)), wall)
+        if robots and self.node.replan:
+            self.node.emit("replan", now, robots=sorted(robots), start_time=now + self.node.replan_delay,
+                           reason="live robots changed")
+
+    def settled(self, now: float, quiet: float = 0.5) -> bool:
+        """True once per value of ``now`` that has stood still for ``quiet`` wall s with every visit in."""
+        wall = time.monotonic()
+        if now != self.still[0]:
+            self.still = (now, wall)
+            return False
+        if self.settled_at == now or wall - self.still[1] < quiet or not self.watch.robots:
+            return False
+        if self.watch.caught_up(now):
+            self.settled_at = now
+            return True
+        return False
+
+    def summary(self, now: float) -> dict[str, Any]:
+        return {"robots": self.watch.summary(), "caught_up": self.watch.caught_up(now),
+                "behind_episodes": self.behind,
+                "max_lag": max((st.max_lag for st in self.watch.robots.values()), default=0.0)}
