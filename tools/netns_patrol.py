@@ -21,8 +21,11 @@ restore the robot is back and re-planned in; and every visit each robot publishe
 monitor (received == sent).  Exit code 0 when every check holds, 77 when namespaces are
 unavailable (the message says why).
 
-    sudo .venv/bin/python tools/netns_patrol.py --robots 3 --speed 30 --duration 2000 \\
-        --cut-robot 2 --cut-at 300 --restore-at 1000 --out out/netns
+    sudo .venv/bin/python tools/netns_patrol.py --robots 3 --speed 100 --duration 2200 \\
+        --cut-robot 2 --cut-at 200 --restore-at 1200 --replan-window 1 --out out/netns
+
+(the defaults; about 30 wall s).  The loss comes a lease (2 wall s) after the cut, so at a higher
+``--speed`` the windows in simulated time must grow with it.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -125,6 +129,8 @@ class Net:
 
 def start(specs, net: Net, out: Path) -> list:
     """Every node as a process; robots inside their namespaces, each with its own DDS profile."""
+    from persmon_planner.demo import _own_group
+
     bindir = Path(sys.executable).parent
     (out / "logs").mkdir(parents=True, exist_ok=True)
     procs = []
@@ -140,7 +146,9 @@ def start(specs, net: Net, out: Path) -> list:
         if k is not None:  # `ip netns exec` keeps the environment
             cmd = ["ip", "netns", "exec", net.ns(k)] + cmd
         log = open(out / "logs" / f"{s.name}.log", "w")
-        procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)))
+        # a process group of its own (``ip netns exec`` execs the node), so demo.stop reaches it
+        procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                               preexec_fn=_own_group)))
     return procs
 
 
@@ -213,17 +221,22 @@ def _robots(out: Path) -> list[int]:
         return [int(r["robot"]) for r in csv.DictReader(fh)]
 
 
+def _terminated(signum, frame) -> None:
+    raise SystemExit(f"netns_patrol: {signal.Signals(signum).name}; stopping")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=3)
     ap.add_argument("--algorithm", default="tsp-spacing")
-    ap.add_argument("--speed", type=float, default=30.0)
-    ap.add_argument("--duration", type=float, default=2000.0)
+    ap.add_argument("--speed", type=float, default=100.0)
+    ap.add_argument("--duration", type=float, default=2200.0)
     ap.add_argument("--cut-robot", type=int, default=None, help="default: the last robot")
-    ap.add_argument("--cut-at", type=float, default=300.0)
-    ap.add_argument("--restore-at", type=float, default=1000.0)
+    ap.add_argument("--cut-at", type=float, default=200.0)
+    ap.add_argument("--restore-at", type=float, default=1200.0)
     ap.add_argument("--prefix", default=f"pm{os.getpid() % 1000}", help="names of the links and namespaces")
     ap.add_argument("--out", default="out/netns")
+    ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
     a = ap.parse_args(argv)
     why = unavailable()
@@ -242,9 +255,10 @@ def main(argv: list[str] | None = None) -> int:
     inst = load_instance(default_instance_path())
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,
                          output_dir=str(out), report_period=10.0,
-                         monitor_params={"replan_window": 2.0})
+                         monitor_params={"replan_window": a.replan_window}, viz=False)
     net = Net(a.prefix, a.robots)
     procs = []
+    signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
     try:
         net.setup()
         print(f"netns_patrol: bridge {net.bridge} 10.231.0.1/24; robots in namespaces "
