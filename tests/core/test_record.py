@@ -26,8 +26,9 @@ QOS_FIELDS = {"history", "depth", "reliability", "durability", "deadline", "life
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rec") / "demo"
-    p = subprocess.run([str(EXE), "demo", "--record", "--speed", "100", "--duration", "600", "--out", str(out)],
-                       capture_output=True, text=True, timeout=300)
+    # base motion: the bag then also holds the bases' standard odom / goal_pose traffic
+    p = subprocess.run([str(EXE), "demo", "--record", "--motion", "base", "--speed-cv", "0.1", "--speed", "60",
+                        "--duration", "600", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "recorded" in p.stdout and "ros2 bag info" in p.stdout, p.stdout
     return out
@@ -89,6 +90,35 @@ def test_mcap_file_read_raw(run):
     assert sorted(map(key, visits)) == sorted(map(key, rows))
 
 
+def test_bases_talk_standard_messages_on_robot_topics(run):
+    """What ``ros2 topic echo /robot_0/odom`` and ``/robot_0/goal_pose`` show during a run, as the
+    recorder (another process) received it over DDS: nav_msgs/Odometry and geometry_msgs/PoseStamped
+    in frame map at the vertices' positions, every field of the standard types decoded."""
+    from rosbags.highlevel import AnyReader
+
+    inst = load_instance(default_instance_path())
+    xy = np.c_[[v.x for v in inst.vertices], [v.y for v in inst.vertices]]
+    odom, goals = [], []
+    with AnyReader([run / "bag"]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        assert types["/robot_0/odom"] == "nav_msgs/msg/Odometry"
+        assert types["/robot_0/goal_pose"] == "geometry_msgs/msg/PoseStamped"
+        conns = [c for c in reader.connections if c.topic in ("/robot_0/odom", "/robot_0/goal_pose")]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            (odom if conn.topic.endswith("odom") else goals).append(msg)
+    assert len(odom) > 50 and len(goals) > 5
+    for g in goals:
+        assert g.header.frame_id == "map"
+        p, q = g.pose.position, g.pose.orientation
+        assert np.hypot(*(xy - [p.x, p.y]).T).min() < 1e-6  # a vertex of the instance
+        assert q.x == 0 and q.y == 0 and abs(q.z ** 2 + q.w ** 2 - 1) < 1e-9  # a yaw, unit quaternion
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in odom]
+    assert all(m.header.frame_id == "odom" and m.child_frame_id == "base_link" for m in odom)
+    assert all(np.isfinite([m.pose.pose.position.x, m.pose.pose.position.y]).all() for m in odom)
+    assert 0 <= min(stamps) and 300 < max(stamps) <= 600 + 1e-9  # stamped in simulated time (of a 600 s run)
+
+
 def test_evaluate_bag_equals_the_live_monitor(run):
     p = subprocess.run([str(EXE), "evaluate-bag", str(run / "bag")], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
@@ -141,3 +171,55 @@ def test_export_patrolling_sim_layout(run, tmp_path):
                 want_min = x
         assert float(mn) == pytest.approx(want_min, abs=0.05)
         assert intf == "0" and float(t) % 180 == 0
+
+
+@pytest.fixture(scope="module")
+def markov_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec_markov") / "demo"
+    p = subprocess.run([str(EXE), "demo", "--kind", "markov", "--record", "--no-viz", "--speed", "150",
+                        "--duration", "600", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return out
+
+
+def uniform_exposure(arrivals: np.ndarray, low: float, high: float, t0: float, t1: float, dt: float = 0.01) -> float:
+    """Expected detections per unit psi of events appearing in (t0, t1] at one vertex, by a midpoint
+    rule over the appearance time t: an event of duration L ~ U(low, high) is caught iff the first
+    arrival a(t) >= t comes within L, so it contributes P(L >= a(t) - t)."""
+    t = np.arange(t0 + dt / 2, t1, dt)
+    a = np.sort(arrivals)
+    k = np.searchsorted(a, t, side="left")
+    wait = np.where(k < len(a), a[np.minimum(k, len(a) - 1)] - t, np.inf)
+    surv = np.clip((high - wait) / (high - low), 0.0, 1.0) if high > low else (wait <= high).astype(float)
+    return float(surv.sum() * dt)
+
+
+def test_evaluate_bag_on_a_markov_run_equals_the_live_monitor(markov_run):
+    """Chapter 4 run: the latency table recomputed from the bag, and the detections, equal what the
+    live monitor reported (summary.json); the expected detections given the visits match a direct
+    numerical integration of eq. 4.3 conditioned on the recorded arrivals."""
+    p = subprocess.run([str(EXE), "evaluate-bag", str(markov_run / "bag")], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    summary = json.loads((markov_run / "summary.json").read_text())
+    assert got["kind"] == "markov" == summary["plan"]["kind"]
+    live = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
+    assert got["latency"] == live
+    assert got["visit_count"] == {str(v["vertex"]): v["visits"] for v in summary["latency"]["vertices"]}
+    assert got["visits"] == summary["visits"] and got["violations"] == summary["latency"]["violations"]
+    # the monitor's final detection summary is in the bag (published at stop_at), equal to summary.json's
+    det = got["detections"]
+    assert det["monitor"] == summary["detections"] and summary["detections"]["events"] > 0
+    # expected detections given the visits, recomputed here from visits.csv
+    inst = load_instance(default_instance_path())
+    rows = list(csv.DictReader(open(markov_run / "visits.csv")))
+    t0, t1 = det["window"]
+    longest = max(v.duration.high for v in inst.vertices)  # every event of (t0, t1] is decided by the end
+    assert t0 == 0.0 and summary["time"] - longest - 1 <= t1 <= summary["time"] - longest
+    for j, vid in enumerate(inst.ids):
+        d = inst.vertices[j].duration
+        arr = np.array([float(r["arrive"]) for r in rows if r["vertex"] == str(vid)])
+        want = inst.psi[j] * uniform_exposure(arr[arr > t0], d.low, d.high, t0, t1)
+        assert det["expected_per_unit_rate"][str(vid)] == pytest.approx(want, rel=1e-3, abs=1e-3), vid
+        assert det["visit_frequency"][str(vid)] == pytest.approx(len(arr) / summary["time"])

@@ -51,7 +51,8 @@ class RobotNode(Node):
     ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
     through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion).
     ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
-    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` is matched."""
+    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` is matched;
+    ``visit_readers``: how many readers to wait for before the first visit (2 with a recorder)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -95,6 +96,7 @@ class RobotNode(Node):
         self.had_reader = False
         self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
                                           float(self.declare_parameter("lease", DEFAULT_LEASE).value))
+        self.visit_readers = max(1, int(self.declare_parameter("visit_readers", 1).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.base = None
@@ -274,7 +276,8 @@ class RobotNode(Node):
         from rclpy._rclpy_pybind11 import RCLError
 
         if self.outbox:
-            if self.visit_pub.get_subscription_count() == 0:
+            n = self.visit_pub.get_subscription_count()
+            if n < (1 if self.had_reader else self.visit_readers):
                 while len(self.outbox) > self.outbox_limit:
                     self.outbox.popleft()
                     self.get_logger().warning(f"robot {self.robot_id}: no reader of {topics.VISITS}; "
