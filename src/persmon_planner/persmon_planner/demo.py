@@ -301,6 +301,7 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
     if not wait_caught_up(out, stop_at, timeout=args.drain_timeout):
         print(f"persmon demo: the monitor did not hold every visit within {args.drain_timeout:g} s "
               f"(the machine cannot keep up)", file=sys.stderr)
+    time.sleep(0.5)  # the recorder and the viz node hear the last visits too
     return 0
 
 

@@ -105,8 +105,8 @@ def patrol_nodes(
                                   "chain_search": bool(chain_search), "objective": objective}
         if base:
             params.update(motion="base", initial_pose=True)
-        if record:  # the first visits (a base's arrival at its start vertex) wait for the recorder too
-            params["visit_readers"] = 2
+        if record:  # the first visits (a base's arrival at its start vertex) wait for the recorder (and viz) too
+            params["visit_readers"] = 2 + bool(viz)
         params.update((robot_params or {}).get(k, {}))
         ns = f"robot_{k}" if base else ""
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))

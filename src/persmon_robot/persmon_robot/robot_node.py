@@ -52,7 +52,7 @@ class RobotNode(Node):
     through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion).
     ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
     ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` is matched;
-    ``visit_readers``: how many readers to wait for before the first visit (2 with a recorder)."""
+    ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
