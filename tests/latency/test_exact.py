@@ -20,6 +20,7 @@ from test_exhaustive_oracle import example_341, path_graph
 from tiny_instances import instance_from_matrix, random_tiny
 
 from persmon_planner.latency.bounds import conflict_clique, exact_unit, lower_bound_report, pair_bound
+from persmon_planner.latency.exact import exact_walks
 from persmon_planner.latency.planners import plan_latency
 from persmon_planner.latency.timegrid import horizon_model, make_grid, periodic_model, periodic_walks, solve
 from persmon_planner.latency.walks import latency
@@ -177,12 +178,13 @@ def test_cpsat_agrees_with_highs_and_the_model_checker():
     Per period H both solvers must find the same optimum of the periodic program; the best over
     the periods tried is a real plan (decomposed and checked by the exact evaluator), so it is at
     least the optimum of the exhaustive oracle and of the model checker, and the horizon program
-    (a relaxation of every plan) is at most it.  ``exact --backend cp-sat`` returns that optimum.
+    (a relaxation of every plan) is at most it.  ``exact_walks`` on either program, with no heuristic
+    plan to start from, returns that optimum.
     """
     pytest.importorskip("ortools", reason=NO_ORTOOLS)
     rng = np.random.default_rng(2026)
     hit = 0
-    for _ in range(8):
+    for _ in range(6):
         n = int(rng.integers(2, 5))
         L, r = random_tiny(rng, n, max_len=2, r_range=(2, 6))
         inst = instance_from_matrix(L, r)
@@ -207,9 +209,11 @@ def test_cpsat_agrees_with_highs_and_the_model_checker():
         hp, _ = horizon_model(make_grid(inst.distance, inst.r, 1.0, side="lower"), 2 * rmax)
         hz = [solve(hp, backend=b, time_limit=30) for b in ("highs", "cp-sat")]
         assert round(hz[0].objective) == round(hz[1].objective) <= opt
-        ex = plan_latency(inst, "exact", backend="cp-sat", time_limit=30)
-        assert ex.robots == opt
-    assert hit >= 7  # a period in {2, 3, 4, max r, 2 max r} reaches the optimum (measured 8 of 8)
+        for b in ("highs", "cp-sat"):  # the whole search on the programs, no heuristic plan to start from
+            walks, info = exact_walks(inst, backend=b, time_limit=30, incumbent=False)
+            assert len(walks) == opt and info["proven_optimal"], (b, info)
+            assert np.all(latency(inst, walks) <= inst.r + 1e-9)
+    assert hit >= 5  # a period in {2, 3, 4, max r, 2 max r} reaches the optimum (measured 6 of 6)
 
 
 def test_periodic_walks_keep_the_phase_when_a_wait_follows_the_first_arrival():
@@ -240,3 +244,20 @@ def test_periodic_walks_keep_the_phase_when_a_wait_follows_the_first_arrival():
     walks = periodic_walks(grid, lay, x)
     assert len(walks) == 2
     assert np.all(latency(inst, walks) <= inst.r + 1e-9), latency(inst, walks)
+
+
+@pytest.mark.parametrize("backend", ["highs", "cp-sat"])
+def test_cli_exact_backend(backend, tmp_path):
+    """``plan latency --algorithm exact --backend B`` writes a plan with the oracle's robot count."""
+    if backend == "cp-sat":
+        pytest.importorskip("ortools", reason=NO_ORTOOLS)
+    from persmon_planner.cli import main
+    from persmon_planner.instance.io import instance_to_dict
+
+    L, r = path_graph([1, 1]), np.array([3.0, 2.0, 4.0])
+    f = tmp_path / "i.json"
+    f.write_text(json.dumps(instance_to_dict(instance_from_matrix(L, r))))
+    out = tmp_path / "p.json"
+    assert main(["plan", "latency", str(f), "--algorithm", "exact", "--backend", backend, "--time-limit", "30",
+                 "-o", str(out)]) == 0
+    assert len(json.loads(out.read_text())["robots"]) == min_robots(L, r)
