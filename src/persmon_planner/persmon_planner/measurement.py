@@ -75,7 +75,8 @@ class TeamView:
         st = self.stats
         rec = {"time": now, "f": ev["expected_reward"], "f2": ev["f2"], "f3": ev["f3"], "messages": st["messages"],
                "round": st["rounds"],
-               "partition": {str(r): [model.ids[v] for v in p.vertices] for r, (_, p) in self.team.items()}}
+               "partition": {str(r): [model.ids[v] for v in p.vertices] for r, (_, p) in self.team.items()},
+               "chains": {str(r): p.matrix.tolist() for r, (_, p) in self.team.items()}}  # over "partition"
         st["objective"].append(rec)
         return rec
 
@@ -164,16 +165,32 @@ def believed_instance(inst, data: dict[str, Any]):
     return with_duration_scales(with_arrivals(inst, psi), scale)
 
 
-def write_visits_csv(path, inst, tracker: LatencyTracker) -> None:
-    """Every visit in arrival order: robot, vertex id, arrive, depart, plan_id."""
-    import csv
+class VisitFiles:
+    """``visits.csv`` in ``output_dir`` ('' = none) for a monitor with bounded history: walk-plan visits
+    older than ``history`` sim s (0 = keep all) are folded into the tracker's statistics and appended to
+    the file once (visit_log.VisitCsv)."""
 
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["robot", "vertex", "arrive", "depart", "plan_id"])
-        for k in np.argsort(np.asarray(tracker.arrive), kind="stable"):
-            w.writerow([tracker.robot[k], inst.ids[tracker.vertex[k]], tracker.arrive[k], tracker.depart[k],
-                        tracker.plan[k]])
+    def __init__(self, output_dir: str, history: float) -> None:
+        self.output_dir, self.history = output_dir, float(history)
+        self.csv = None
+
+    def _csv(self, ids):
+        from pathlib import Path
+
+        from .visit_log import VisitCsv
+
+        self.csv = self.csv or VisitCsv(Path(self.output_dir) / "visits.csv", ids)
+        return self.csv
+
+    def fold(self, tracker: LatencyTracker, plan, ids, now: float) -> None:
+        if self.history > 0 and plan is not None and plan.kind == "walks":
+            rows = tracker.fold(now - self.history)
+            if rows and self.output_dir:
+                self._csv(ids).archive(rows)
+
+    def write(self, tracker: LatencyTracker, ids) -> None:
+        if self.output_dir:
+            self._csv(ids).write(tracker)
 
 
 class EndHold:

@@ -59,6 +59,8 @@ def patrol_nodes(
     monitor_params: dict[str, Any] | None = None,
     world_params: dict[str, Any] | None = None,
     estimator_params: dict[str, Any] | None = None,
+    pace: str = "free",
+    window: float = 100.0,
     motion: str = "ideal",
     base_params: dict[str, Any] | None = None,
     planner_params: dict[str, Any] | None = None,
@@ -69,6 +71,8 @@ def patrol_nodes(
     """Clock, planner, world, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters
     (with ``estimate`` also the estimator).  The world (``world_params``: event_seed, change_at, ...) is
     the simulated truth: events, the robots' sensors, attack outcomes; the rest is the system.
+    ``pace``/``window``: the clock's (``lockstep``: never more than ``window`` sim s ahead of the robots'
+    and the monitor's progress; ``speed`` 0 = as fast as that allows).
 
     ``motion="base"``: robot k and a ``base_sim`` (``base_params``: speed_cv, stop_rate, stop_mean,
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``;
@@ -93,14 +97,16 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, world, every robot (and its base), estimator, viz and recorder listen to /clock
-                  "wait_for": robots * (2 if base and not irsim else 1) + (1 if irsim else 0) + 3 + len(extra)}),
+                  "wait_for": robots * (2 if base and not irsim else 1) + (1 if irsim else 0) + 3 + len(extra),
+                  "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
                   **(planner_params or {})}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
-                  "stop_at": float(stop_at), **(monitor_params or {})}),
+                  "stop_at": float(stop_at),
+                  "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0, **(monitor_params or {})}),
         NodeSpec("persmon_planner", "world", "persmon-world", "persmon_world",
                  {"event_rate": float(event_rate), **(world_params or {})}),
     ]

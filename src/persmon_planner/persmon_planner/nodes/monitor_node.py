@@ -37,17 +37,20 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 from .. import measurement as ms
 from ..detections import DetectionLedger
 from ..instance import instance_from_dict
-from ..monitoring import LatencyTracker, RobotWatch, expected_gaps
+from ..monitoring import LatencyTracker, expected_gaps
 from ..stochastic.model import check_team_view
 from .common import guard, log_at_shutdown, now_s, publish_json, spin_node, subscribe_json, use_sim_time
-from .monitor_loss import LossHandling
+from .liveness_ros import monitor_liveness
+from .monitor_detections import DetectionInputs
 
 
-class MonitorNode(LossHandling, Node):
+class MonitorNode(DetectionInputs, Node):
     """Parameters: ``report_period`` (sim s), ``output_dir`` ('' = write nothing), ``warmup`` (sim s; earlier
     gaps are not in the maximum); ``event_rate`` (per sim s per unit psi, for f when no truth gives it),
-    ``decision_lag`` (sim s a report may take); ``loss_timeout``, ``replan``, ``replan_delay`` (LossHandling);
-    ``stop_at`` and ``final_hold`` (measurement.EndHold: a final report once sim time stands at stop_at)."""
+    ``decision_lag`` (sim s a report may take); loss detection (persmon_planner.liveness, nodes/liveness_ros):
+    ``lease``, ``stuck_timeout``, ``join_timeout`` (wall s), ``loss_timeout`` (sim s; 0 = from the plan),
+    ``replan``, ``replan_window`` (wall s), ``expected_lag`` and ``replan_delay`` (sim s); ``history`` (sim s
+    of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_monitor"), **kwargs)
@@ -57,7 +60,6 @@ class MonitorNode(LossHandling, Node):
         self.warmup = float(self.declare_parameter("warmup", 0.0).value)
         self.event_rate = float(self.declare_parameter("event_rate", 1.0).value)
         self.decision_lag = float(self.declare_parameter("decision_lag", 5.0).value)
-        self.loss_timeout = float(self.declare_parameter("loss_timeout", 0.0).value)
         self.replan = bool(self.declare_parameter("replan", True).value)
         self.replan_delay = float(self.declare_parameter("replan_delay", 5.0).value)
         self.end = ms.EndHold(self.declare_parameter("stop_at", 0.0).value,
@@ -65,7 +67,10 @@ class MonitorNode(LossHandling, Node):
         self.det_pub = self.create_publisher(String, topics.DETECTIONS, 10)
         self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
         self.lat_pub = self.create_publisher(String, topics.LATENCY, 10)
-        self.watch = RobotWatch(timeout=self.loss_timeout)
+        self.live = monitor_liveness(self)
+        self.watch = self.live.watch
+        self.files = ms.VisitFiles(self.output_dir, self.declare_parameter("history", 20000.0).value)
+        self.last_emit = 0.0
         self.status_log: list[dict[str, Any]] = []
         self.recovery: dict[str, Any] | None = None
         self.view = ms.TeamView()
@@ -84,14 +89,14 @@ class MonitorNode(LossHandling, Node):
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
-            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos()),
+            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos(), drain=1000),
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos()),
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos()),
             subscribe_json(self, DetectionReport, topics.DETECTION_REPORTS, self.on_report, stream_qos()),
             subscribe_json(self, TruthEvents, topics.TRUTH_EVENTS, self.on_truth, stream_qos()),
             subscribe_json(self, Detection, topics.DETECTIONS, self.on_detection, 10),
         ]
-        self.timer = self.create_timer(0.05, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.timer = self.create_timer(0.02, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # ------------------------------------------------------------------ inputs
     def on_instance(self, msg: InstanceMsg) -> None:
@@ -135,28 +140,7 @@ class MonitorNode(LossHandling, Node):
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
         self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
-        if self.watch.seen(v.robot, v.arrive, until=v.depart, now=now_s(self)):
-            self.robot_back(v.robot, v.arrive)
-
-    def on_report(self, r: DetectionReport) -> None:
-        """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""
-        self.need_instance("detection_report")
-        self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.events)
-
-    def on_truth(self, msg: TruthEvents) -> None:
-        """The simulated world's ground truth (evaluation only): every event, detected or not."""
-        self.need_instance("truth_events")
-        evs = [(e.id, self.inst.idx(e.vertex), e.start, e.duration) for e in msg.events]  # raises before a change
-        self.ledger.add_truth(msg.since, msg.time, msg.rate, evs)
-
-    def need_instance(self, what: str) -> None:
-        if self.ledger is None:
-            raise MessageError(f"{what}: before the instance; dropped")
-
-    def on_detection(self, d: Detection) -> None:
-        """Attack outcomes (judged by the world) go into the summary; our own summaries come back too."""
-        if d.kind == "attack" and d.data.get("outcome") in ("captured", "success"):
-            self.attack_results.append(dict(d.data))
+        self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_status(self, st: Status) -> None:
         if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots
@@ -165,10 +149,9 @@ class MonitorNode(LossHandling, Node):
             self.believed = ms.believed_instance(self.inst, st.data)  # raises on a bad id or value first
             self.status_log.append({"event": st.event, "time": st.time, **st.data})
         elif st.event == "alive" and isinstance(st.data.get("robot"), int):
+            self.live.follow([st.data["robot"]])
             if isinstance(st.data.get("agent"), dict) and self.inst is not None:
                 self.adopt(check_team_view({str(st.data["robot"]): st.data["agent"]}, self.inst.n, "data.agent"))
-            if self.watch.seen(st.data["robot"], st.time, visit=False, now=now_s(self)):
-                self.robot_back(st.data["robot"], st.time)
 
     def on_token(self, msg: Token) -> None:
         """Follow the robots' team views (distributed local moves, 4.7)."""
@@ -179,17 +162,21 @@ class MonitorNode(LossHandling, Node):
     def adopt(self, team: dict[str, Any]) -> None:
         rec = self.view.adopt(team, self.believed, now_s(self))
         if rec is not None:
-            self.emit("objective", rec["time"], **{k: v for k, v in rec.items() if k != "time"})
+            self.emit("objective", rec["time"], **{k: v for k, v in rec.items() if k not in ("time", "chains")})
+
+    def watch_plan(self, plan: Plan) -> None:
+        self.live.set_plan(expected_gaps(self.inst, plan), max(now_s(self), plan.start_time))
+        if plan.plan_id > 0:
+            self.recovery = ms.recovery_record(self.inst, plan)
+
+    def emit(self, event: str, now: float, **data: Any) -> None:
+        now = self.last_emit = max(now, self.last_emit)  # reported times never run backwards
+        self.status_log.append({"event": event, "time": now, **data})
+        publish_json(self, self.status_pub, Status(event=event, time=now, data=data))
 
     # ------------------------------------------------------------------ outputs
     def report(self, now: float) -> LatencyReport | None:
         return None if self.tracker is None else ms.latency_report(self.inst, self.tracker, now, self.warmup)
-
-    def detections(self, now: float) -> Detection | None:
-        """Detection statistics from the reports (and the truth) so far, beside the predicted f."""
-        if not self.markov or self.ledger is None:
-            return None
-        return Detection(kind="summary", time=now, data={**self.ledger.summary(now), "predicted": self.predicted})
 
     def on_tick(self) -> None:
         now = now_s(self)
@@ -198,12 +185,15 @@ class MonitorNode(LossHandling, Node):
             if n >= len(self.plan.robots):
                 self.heard = n
                 self.get_logger().info(f"monitor: hears {n} visit publishers")
-        if self.inst is not None:
-            self.check_robots(now)
+        self.live.tick(now)
         if self.end.due(now):
             self.last_report = -math.inf  # the final report goes out now
+        if self.output_dir and self.live.settled(now):
+            self.write_outputs(now)  # the clock stopped and every visit is in: the final state, on disk
         if now - self.last_report >= self.report_period:
             self.last_report = now
+            if self.tracker is not None:
+                self.files.fold(self.tracker, self.plan, self.inst.ids, now)
             rep = self.report(now)
             if rep is not None:
                 publish_json(self, self.lat_pub, rep)
@@ -222,14 +212,15 @@ class MonitorNode(LossHandling, Node):
                 "visits": len(self.tracker) if self.tracker else 0, "latency": rep.to_dict() if rep else None,
                 "plan": self.plan.to_dict() if self.plan else None, "detections": det.data if det else None,
                 "status": self.status_log, "attacks": self.attack_results, "distributed": self.view.stats,
-                "recovery": rec, "plans": self.plans, "input": guard(self).summary()}
+                "recovery": rec, "liveness": self.live.summary(now), "plans": self.plans,
+                "input": guard(self).summary()}
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:
         out = Path(self.output_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(self.summary(now, rep), indent=1) + "\n")
         if self.tracker is not None and self.inst is not None:
-            ms.write_visits_csv(out / "visits.csv", self.inst, self.tracker)
+            self.files.write(self.tracker, self.inst.ids)
 
     def on_shutdown(self) -> None:
         now = now_s(self)

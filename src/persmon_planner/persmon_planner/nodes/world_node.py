@@ -200,6 +200,8 @@ class WorldNode(Node):
         if self.events is not None and now - self.last_truth >= self.truth_period:
             self.last_truth = now
             self.publish_truth(now)
+        if not self.attacks.open and len(self.visits) > 100_000:  # only attacks read old visits
+            self.visits = [x for x in self.visits if x[1] >= now - 1000.0]
         for res in self.attacks.judge(self.visits, now - self.decision_lag):
             self.get_logger().info(f"attack on {res['vertex']} at t={res['start']:g}: {res['outcome']}")
             publish_json(self, self.det_pub, Detection(kind="attack", time=now, data=res))
