@@ -10,6 +10,7 @@ from persmon_msgs_json import (
     Detection,
     Instance,
     LatencyReport,
+    Limits,
     MessageError,
     Plan,
     RobotChain,
@@ -17,7 +18,9 @@ from persmon_msgs_json import (
     Token,
     VertexLatency,
     Visit,
+    Visits,
     parse_any,
+    visit_list,
 )
 
 
@@ -30,6 +33,8 @@ def test_round_trips():
         Detection(kind="summary", time=1.0, data={"events": 3}),
         Token(op="propose", sender=1, receiver=2, seq=4, round=1, payload={"move": "exchange"}),
         Instance(document={"vertices": [{"id": 0}], "edges": []}),
+        Visits(robot=2, visits=[Visit(robot=2, vertex="a", arrive=1.0, depart=1.5, plan_id=1),
+                                Visit(robot=2, vertex=7, arrive=4.0, depart=4.0, plan_id=1)]),
     ]
     for m in msgs:
         back = type(m).from_json(m.to_json())
@@ -68,3 +73,23 @@ def test_infinite_values_travel_as_null():
     rep = LatencyReport(time=1.0, vertices=[VertexLatency("a", float("inf"), 0.0, None, 0)])
     d = json.loads(rep.to_json())
     assert d["vertices"][0]["constraint"] is None
+
+
+def test_visits_batch_fields_limits_and_expansion():
+    one = Visit(robot=3, vertex="b", arrive=2.0, depart=2.5, plan_id=4)
+    batch = Visits(robot=3, visits=[one, Visit(robot=3, vertex="c", arrive=5.0, depart=6.0, plan_id=4)])
+    doc = json.loads(batch.to_json())
+    # each entry is a visit without ``robot``: the batch names the robot once
+    assert doc["type"] == "visits" and doc["robot"] == 3 and [set(e) for e in doc["visits"]] == [
+        {"vertex", "arrive", "depart", "plan_id"}] * 2
+    assert visit_list(Visits.from_json(batch.to_json())) == batch.visits and visit_list(one) == [one]
+    head = '{"type":"visits","schema_version":1,"robot":0,"visits":'
+    for body, field in [('[{"vertex":1,"arrive":3,"depart":2}]', "visits[0].depart: must be >= arrive"),
+                        ('[{"vertex":1,"arrive":1,"depart":2},{"arrive":1,"depart":2}]', "visits[1].vertex: missing"),
+                        ('[{"vertex":1,"arrive":-1,"depart":2}]', "visits[0].arrive: must be >= 0"),
+                        ('{"vertex":1}', "visits: expected a list")]:
+        with pytest.raises(MessageError, match=field.replace("[", r"\[").replace("]", r"\]")):
+            Visits.from_json(head + body + "}")
+    with pytest.raises(MessageError, match="visits: 3 visits, more than max_walk_length=2"):
+        Visits.from_json(head + "[" + ",".join(
+            ['{"vertex":1,"arrive":1,"depart":1}'] * 3) + "]}", Limits(max_walk_length=2))

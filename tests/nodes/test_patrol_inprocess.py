@@ -24,13 +24,14 @@ def P(name, value):
     return Parameter(name, value=value)
 
 
-def start_patrol(ros, instance: str, algorithm: str, robots: int, report_period: float = 50.0):
+def start_patrol(ros, instance: str, algorithm: str, robots: int, report_period: float = 50.0, visit_batch: int = 1):
     planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[
         P("instance", instance), P("algorithm", algorithm), P("robots", robots)]))
     assert planner.plan is not None, "planner published no plan"
     n_robots = len(planner.plan.robots)
     for k in range(n_robots):
-        ros.add(RobotNode(context=ros.context, node_name=f"robot_{k}", parameter_overrides=[P("robot_id", k)]))
+        ros.add(RobotNode(context=ros.context, node_name=f"robot_{k}", parameter_overrides=[
+            P("robot_id", k), P("visit_batch", visit_batch)]))
     # the clock jumps far ahead of the visits on purpose: no loss detection here
     monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
         P("report_period", report_period), P("loss_timeout", 1e9)]))
@@ -38,13 +39,14 @@ def start_patrol(ros, instance: str, algorithm: str, robots: int, report_period:
     return planner, monitor
 
 
-@pytest.mark.parametrize("algorithm", ["tsp-spacing", "orienteering-greedy"])
-def test_monitor_max_latency_equals_offline_evaluation(ros, tmp_path, algorithm):
+@pytest.mark.parametrize("algorithm, visit_batch", [("tsp-spacing", 1), ("orienteering-greedy", 1),
+                                                    ("tsp-spacing", 20)])
+def test_monitor_max_latency_equals_offline_evaluation(ros, tmp_path, algorithm, visit_batch):
     inst = draw_latency_constraints(random_knn_instance(10, seed=11, size=40), seed=5)
     path = tmp_path / "inst.json"
     save_instance(inst, path)
     reports = ros.listen(topics.LATENCY)
-    planner, monitor = start_patrol(ros, str(path), algorithm, 0)
+    planner, monitor = start_patrol(ros, str(path), algorithm, 0, visit_batch=visit_batch)
     plan = planner.plan
     doc = json.loads(path.read_text())
     # the reference: the plan as it went over the wire, simulated event by event (no library code)
@@ -90,19 +92,34 @@ def test_invalid_instance_publishes_nothing(ros, tmp_path):
     assert node.plan is None and got == []
 
 
-def test_robot_visits_are_exact_under_coarse_clock(ros):
-    """Visits from one robot equal the schedule of its walk, whatever the clock step."""
+@pytest.mark.parametrize("visit_batch", [1, 8])
+def test_robot_visits_are_exact_under_coarse_clock(ros, visit_batch):
+    """Visits from one robot equal the schedule of its walk, whatever the clock step; with
+    ``visit_batch`` > 1 the visits of one tick travel in one ``visits`` message."""
     planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[P("robots", 3)]))
-    robot = ros.add(RobotNode(context=ros.context, parameter_overrides=[P("robot_id", 1)]))
-    visits = ros.listen(topics.VISITS)
+    robot = ros.add(RobotNode(context=ros.context, parameter_overrides=[P("robot_id", 1),
+                                                                         P("visit_batch", visit_batch)]))
+    msgs = ros.listen(topics.VISITS)
+
+    def expanded():
+        out = []
+        for m in map(json.loads, msgs):
+            assert m["type"] == ("visits" if "visits" in m else "visit")
+            out += [dict(e, robot=m["robot"]) for e in m["visits"]] if m["type"] == "visits" else [m]
+        return out
+
     ros.spin_until(lambda: robot.segments != [])
     ros.run_clock(200.0, dt=37.3)
-    assert ros.spin_until(lambda: robot.t_done >= 200.0 and not robot.outbox and len(visits) == robot.sent)
+    assert ros.spin_until(lambda: robot.t_done >= 200.0 and not robot.outbox and len(expanded()) == robot.sent)
+    batches = [len(json.loads(m).get("visits", [None])) for m in msgs]
+    assert max(batches) <= visit_batch
+    if visit_batch > 1:
+        assert max(batches) > 1 and len(msgs) < robot.sent  # fewer messages than visits
     doc = json.loads(Path(planner.instance_path).read_text())
     mine = [r for r in ref.robots_from_plan(planner.plan.to_dict()) if r.name == 1]
     inst = load_instance(planner.instance_path)
     run = ref.simulate(ref.Graph(doc, ref.library_tie(inst)), mine, 0, 200)  # the reference robot, moved edge by edge
-    got = [json.loads(v) for v in visits]
+    got = expanded()
     assert [str(g["vertex"]) for g in got] == [str(doc["vertices"][v]["id"]) for _, v, _, _ in run.visits]
     assert np.allclose([(g["arrive"], g["depart"]) for g in got], [(float(a), float(d)) for *_, a, d in run.visits])
     assert all(g["robot"] == 1 for g in got)

@@ -412,6 +412,48 @@ class Visit(Message):
 
 
 @dataclass
+class Visits(Message):
+    """Several visits of one robot in one message (``visits``: its visits of one tick, in order), so a
+    fast clock costs the readers one message per robot tick instead of one per visit.  Each entry is
+    a ``visit`` without ``robot``: ``{vertex, arrive, depart, plan_id}``.  Readers of
+    ``/persmon/visits`` accept both this and the single ``visit``; at most ``max_walk_length`` entries."""
+
+    TYPE: ClassVar[str] = "visits"
+    robot: int = 0
+    visits: list[Visit] = field(default_factory=list)
+
+    def body(self) -> dict[str, Any]:
+        return {"robot": self.robot, "visits": [{"vertex": v.vertex, "arrive": v.arrive, "depart": v.depart,
+                                                 "plan_id": v.plan_id} for v in self.visits]}
+
+    @classmethod
+    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
+        vs = d.get("visits")
+        if isinstance(vs, list) and len(vs) > limits.max_walk_length:
+            raise MessageError(f"visits: {len(vs)} visits, more than max_walk_length={limits.max_walk_length}")
+
+    @classmethod
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Visits:
+        robot = _int(_req(d, "robot", ""), "robot", minimum=0)
+        out = []
+        for k, e in enumerate(_list(_req(d, "visits", ""), "visits")):
+            p = f"visits[{k}]"
+            e = _dict(e, p)
+            arrive = _num(_req(e, "arrive", p + "."), f"{p}.arrive", minimum=0.0)
+            depart = _num(_req(e, "depart", p + "."), f"{p}.depart", minimum=0.0)
+            if depart < arrive:
+                raise MessageError(f"{p}.depart: must be >= arrive ({arrive}), got {depart}")
+            out.append(Visit(robot=robot, vertex=_vid(_req(e, "vertex", p + "."), f"{p}.vertex"), arrive=arrive,
+                             depart=depart, plan_id=_int(e.get("plan_id", 0), f"{p}.plan_id", minimum=0)))
+        return cls(robot=robot, visits=out)
+
+
+def visit_list(msg: Visit | Visits) -> list[Visit]:
+    """The visits a ``visit`` or ``visits`` message carries."""
+    return msg.visits if isinstance(msg, Visits) else [msg]
+
+
+@dataclass
 class VertexLatency:
     vertex: Any
     constraint: float | None
@@ -608,7 +650,7 @@ class Status(Message):
 
 
 MESSAGES: dict[str, type[Message]] = {
-    c.TYPE: c for c in (Instance, Plan, Visit, LatencyReport, Detection, DetectionReport, TruthEvents, Token,
+    c.TYPE: c for c in (Instance, Plan, Visit, Visits, LatencyReport, Detection, DetectionReport, TruthEvents, Token,
                          Status)
 }
 

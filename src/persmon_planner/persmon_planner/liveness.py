@@ -99,11 +99,12 @@ class LivenessWatch:
         if t > st.progress:
             st.progress, st.progress_wall, st.waiting_wall = t, wall, None
 
-    def on_visit(self, r: int, arrive: float, depart: float, wall: float) -> None:
+    def on_visit(self, r: int, arrive: float, depart: float, wall: float, count: int = 1) -> None:
+        """``count`` visits of robot ``r`` arrived (a batch), the latest ending at ``max(arrive, depart)``."""
         st = self.robot(r)
         if st.heard_wall is None:
             st.heard_wall = wall
-        st.received += 1
+        st.received += int(count)
         st.last_visit = max(st.last_visit, arrive, depart)
         self._settle(st)
 

@@ -70,11 +70,12 @@ def read_bag(path: str | Path) -> Run:
                 run.instance_name = (run.instance_doc or {}).get("name")
             elif conn.topic == "/persmon/plan":
                 run.plans.append(doc)
-            elif conn.topic == "/persmon/visits":
-                run.robot.append(int(doc["robot"]))
-                run.vertex.append(doc["vertex"])
-                run.arrive.append(float(doc["arrive"]))
-                run.depart.append(float(doc["depart"]))
+            elif conn.topic == "/persmon/visits":  # a `visit`, or a robot's `visits` batch
+                for e in (doc["visits"] if doc.get("type") == "visits" else [doc]):
+                    run.robot.append(int(doc["robot"]))
+                    run.vertex.append(e["vertex"])
+                    run.arrive.append(float(e["arrive"]))
+                    run.depart.append(float(e["depart"]))
             elif conn.topic == "/persmon/detections" and doc.get("kind") == "summary":
                 run.detections = doc.get("data")
                 run.t_end = max(run.t_end, float(doc.get("time", 0.0)))

@@ -65,6 +65,7 @@ def patrol_nodes(
     team_key_file: str = "",
     viz: bool = True,
     record: str = "",
+    visit_batch: int = 100,
 ) -> list[NodeSpec]:
     """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
     ``pace``/``window``: the clock's (``lockstep``: never more than ``window`` sim s ahead of the robots'
@@ -74,7 +75,8 @@ def patrol_nodes(
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``;
     with ``base_params["engine"] == "irsim"`` one ``base_sim`` in the root namespace serves every robot.
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
-    ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key."""
+    ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key.
+    ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
@@ -102,7 +104,8 @@ def patrol_nodes(
     ]
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),
-                                  "chain_search": bool(chain_search), "objective": objective}
+                                  "chain_search": bool(chain_search), "objective": objective,
+                                  "visit_batch": int(visit_batch)}
         if base:
             params.update(motion="base", initial_pose=True)
         if record:  # the first visits (a base's arrival at its start vertex) wait for the recorder (and viz) too

@@ -21,13 +21,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from persmon_msgs_json import Detection, Plan, Status, Visit, topics
+from persmon_msgs_json import Detection, Plan, Status, Visit, Visits, topics
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.game.attacker import MODELS, decide
 from persmon_planner.game.team import jump_chain, region_counts, region_spec
 from persmon_planner.instance import instance_from_dict
-from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from persmon_planner.nodes.common import each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class AttackerNode(Node):
@@ -69,7 +69,7 @@ class AttackerNode(Node):
         self.t_decide: float | None = None
         self.attack_started = False
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
-        subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos())
+        subscribe_json(self, (Visit, Visits), topics.VISITS, each_visit(self, self.on_visit), stream_qos())
         subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos())
         self.timer = self.create_timer(0.02, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 

@@ -179,7 +179,7 @@ class BaseMotion:
         node = self.node
         node.outbox.append((wrap_for(node, topics.VISITS, Visit(
             robot=node.robot_id, vertex=node.inst.ids[v.vertex], arrive=float(v.arrive), depart=float(v.depart),
-            plan_id=v.plan_id)), float(v.arrive)))
+            plan_id=v.plan_id)), float(v.arrive), 1))
         node.last_vertex, node.last_depart = v.vertex, float(v.depart)
         node.flush()
 

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import MessageError, Plan, Status, Token, Visit, topics
+from persmon_msgs_json import MessageError, Plan, Status, Token, Visit, Visits, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
@@ -51,7 +51,8 @@ class RobotNode(Node):
     ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
     through ``goal_pose``/``odom`` with schedule keeping; see persmon_robot.base_motion).
     ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
-    ``outbox_limit``: visits kept while no reader of ``/persmon/visits`` is matched;
+    ``outbox_limit``: messages kept while no reader of ``/persmon/visits`` is matched; ``visit_batch``: up to
+    this many visits of one tick in one ``visits`` message (1: a ``visit`` message each);
     ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz)."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -91,7 +92,8 @@ class RobotNode(Node):
         self.segments: list[tuple[float, Any, int]] = []  # (start, motion or None, plan_id)
         self.t_done = 0.0
         self.sent = 0
-        self.outbox: deque[tuple[String, float]] = deque()  # (visit, its arrival time)
+        self.outbox: deque[tuple[String, float, int]] = deque()  # (message, its first arrival, visits in it)
+        self.visit_batch = max(1, int(self.declare_parameter("visit_batch", 1).value))
         self.outbox_limit = int(self.declare_parameter("outbox_limit", 100_000).value)
         self.had_reader = False
         self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
@@ -293,9 +295,17 @@ class RobotNode(Node):
                 self.get_logger().warning(f"robot {self.robot_id}: visit queue full ({exc}); "
                                           f"{len(self.outbox)} visits wait", throttle_duration_sec=5.0)
                 return
-            self.outbox.popleft()
-            self.sent += 1
+            self.sent += self.outbox.popleft()[2]
             k += 1
+
+    def queue_visits(self, new: list[Visit]) -> None:
+        """Into the outbox: one ``visit`` message each, or with ``visit_batch`` > 1 up to that many in one
+        ``visits`` message (a single one stays a ``visit``)."""
+        b = self.visit_batch
+        for i in range(0, len(new), b):
+            chunk = new[i:i + b]
+            msg = chunk[0] if len(chunk) == 1 else Visits(robot=self.robot_id, visits=chunk)
+            self.outbox.append((wrap_for(self, topics.VISITS, msg), chunk[0].arrive, len(chunk)))
 
     def report_progress(self, t: float) -> None:
         """Processed up to ``t``; every visit published (``sent`` of them) up to ``complete``, which stops
@@ -338,11 +348,11 @@ class RobotNode(Node):
             if motion is None or hi <= lo:
                 continue
             b = motion.visits(lo, hi)
-            for v, a, d in zip(b.vertex, b.arrive, b.depart):
-                self.outbox.append((wrap_for(self, topics.VISITS, Visit(
-                    robot=self.robot_id, vertex=self.inst.ids[int(v)], arrive=float(a), depart=float(d),
-                    plan_id=pid)), float(a)))
-                self.last_vertex, self.last_depart = int(v), float(d)
+            new = [Visit(robot=self.robot_id, vertex=self.inst.ids[int(v)], arrive=float(a), depart=float(d),
+                         plan_id=pid) for v, a, d in zip(b.vertex, b.arrive, b.depart)]
+            self.queue_visits(new)
+            if new:
+                self.last_vertex, self.last_depart = int(b.vertex[-1]), float(b.depart[-1])
         self.t_done = t
         self.flush()
         self.publish_pose(t)

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
-from persmon_msgs_json import Message, MessageError, loads
+from persmon_msgs_json import Message, MessageError, Visit, Visits, loads, visit_list
 from persmon_msgs_json.auth import AuthError, TeamAuth, load_key
 
 from ..instance import InstanceError
@@ -84,9 +84,17 @@ class InputGuard:
         return {"topics": {t: dict(c) for t, c in self.counts.items()}, **tot,
                 "auth": dict(self.auth.counts) if self.auth is not None else None}
 
-    def receive(self, cls: type[M], topic: str, data: Any) -> M:
-        """Limits, decoding, authentication, schema: raises MessageError (AuthError) and nothing else."""
-        doc = cls.admit(loads(data, self.limits, tree=False), self.limits)
+    def receive(self, cls: type[M] | tuple[type[M], ...], topic: str, data: Any) -> M:
+        """Limits, decoding, authentication, schema: raises MessageError (AuthError) and nothing else.
+        ``cls`` may be a tuple of message types: the document's ``type`` picks one."""
+        doc = loads(data, self.limits, tree=False)
+        if isinstance(cls, tuple):
+            t = doc.get("type") if isinstance(doc, dict) else None
+            pick = next((c for c in cls if c.TYPE == t), None)
+            if pick is None:
+                raise MessageError(f"type: expected one of {[c.TYPE for c in cls]}, got {str(t)[:40]!r}")
+            cls = pick
+        doc = cls.admit(doc, self.limits)
         if self.auth is not None:
             self.auth.verify(doc, topic)
         return cls.from_doc(doc, self.limits, admitted=True)
@@ -115,6 +123,24 @@ def publish_json(node: Node, pub, msg: Message) -> None:
     pub.publish(guard(node).wrap(pub.topic_name, msg))
 
 
+def each_visit(node: Node, on_visit: Callable[[Visit], None]) -> Callable[[Visit | Visits], None]:
+    """A callback for ``(Visit, Visits)`` on /persmon/visits that hands ``on_visit`` each visit in order.
+    A batch with a vertex the node's instance (``node.inst``) lacks is refused whole (MessageError
+    naming the entry) before any of its visits is handled."""
+    def cb(msg: Visit | Visits) -> None:
+        vs = visit_list(msg)
+        inst = getattr(node, "inst", None)
+        if inst is not None and len(vs) > 1:
+            for k, v in enumerate(vs):
+                try:
+                    inst.idx(v.vertex)
+                except InstanceError as exc:
+                    raise MessageError(f"visits[{k}].vertex: {exc}") from None
+        for v in vs:
+            on_visit(v)
+    return cb
+
+
 LATCHED_READER_DEPTH = 100
 
 
@@ -135,8 +161,8 @@ def latched_reader(qos):
     return qos
 
 
-def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M], None], qos, drain: int = 0,
-                   **kwargs) -> object:
+def subscribe_json(node: Node, cls: type[M] | tuple[type[M], ...], topic: str, callback: Callable[[M], None], qos,
+                   drain: int = 0, **kwargs) -> object:
     """Subscribe to JSON messages of type ``cls``; whatever arrives, the node survives.
 
     A message that fails the size limits, decoding, authentication or the schema, or that the
@@ -154,6 +180,7 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
     g = guard(node)
     log = node.get_logger()
     last_log = {"t": -1e18, "quiet": 0}
+    name = "/".join(c.TYPE for c in cls) if isinstance(cls, tuple) else cls.TYPE
 
     def warn(text: str) -> None:
         now = time.monotonic()
@@ -169,28 +196,28 @@ def subscribe_json(node: Node, cls: type[M], topic: str, callback: Callable[[M],
             parsed = g.receive(cls, topic, msg.data)
         except AuthError as exc:
             g.count(topic, "refused")
-            warn(f"dropped {exc.kind} {cls.TYPE} message on {topic}: {exc} (auth counts {g.auth.counts})")
+            warn(f"dropped {exc.kind} {name} message on {topic}: {exc} (auth counts {g.auth.counts})")
             return
         except MessageError as exc:
             g.count(topic, "refused")
-            warn(f"dropped malformed {cls.TYPE} message on {topic}: {exc}")
+            warn(f"dropped malformed {name} message on {topic}: {exc}")
             return
         except Exception as exc:  # noqa: BLE001 - the parser raises only MessageError; anything else is a bug
             g.count(topic, "errors")
             g.last_error = traceback.format_exc()
-            log.error(f"dropped {cls.TYPE} message on {topic}: parser bug {type(exc).__name__}: "
+            log.error(f"dropped {name} message on {topic}: parser bug {type(exc).__name__}: "
                       f"{str(exc)[:200]}\n{g.last_error}")
             return
         try:
             callback(parsed)
         except (MessageError, InstanceError) as exc:
             g.count(topic, "refused")
-            warn(f"dropped {cls.TYPE} message on {topic}: {str(exc)[:300]}")
+            warn(f"dropped {name} message on {topic}: {str(exc)[:300]}")
             return
         except Exception as exc:  # noqa: BLE001 - a node must survive any input; but this is a bug
             g.count(topic, "errors")
             g.last_error = traceback.format_exc()
-            log.error(f"dropped {cls.TYPE} message on {topic}: {type(exc).__name__}: {str(exc)[:200]}\n"
+            log.error(f"dropped {name} message on {topic}: {type(exc).__name__}: {str(exc)[:200]}\n"
                       f"{g.last_error}")
             return
         g.count(topic, "accepted")

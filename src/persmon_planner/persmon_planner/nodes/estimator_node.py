@@ -14,14 +14,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Visit, topics
+from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Visit, Visits, topics
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..detections import DetectionLedger
 from ..instance import instance_from_dict
 from ..online import OnlineTracker
-from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class EstimatorNode(Node):
@@ -50,7 +50,7 @@ class EstimatorNode(Node):
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
-            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos()),
+            subscribe_json(self, (Visit, Visits), topics.VISITS, each_visit(self, self.on_visit), stream_qos()),
             subscribe_json(self, DetectionReport, topics.DETECTION_REPORTS, self.on_report, stream_qos()),
         ]
         self.timer = self.create_timer(0.05, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))

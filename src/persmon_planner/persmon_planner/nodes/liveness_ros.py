@@ -116,10 +116,10 @@ class MonitorLiveness:
         self.watch.set_plan(gaps, now, time.monotonic())
         self.debounce.planned = frozenset(gaps)
 
-    def visit(self, robot: int, arrive: float, depart: float) -> None:
+    def visit(self, robot: int, arrive: float, depart: float, count: int = 1) -> None:
         if robot not in self.subs:
             self.follow([robot])
-        self.watch.on_visit(robot, arrive, depart, time.monotonic())
+        self.watch.on_visit(robot, arrive, depart, time.monotonic(), count)
 
     def tick(self, now: float) -> None:
         wall = time.monotonic()

@@ -27,13 +27,14 @@ from persmon_msgs_json import (
     Token,
     VertexLatency,
     Visit,
+    Visits,
     topics,
 )
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..detections import EventBook
-from ..instance import instance_from_dict
+from ..instance import InstanceError, instance_from_dict
 from ..monitoring import LatencyTracker, expected_gaps
 from ..online import ArrivalEstimator, GapEstimator, closed_gaps, visit_exposures
 from ..stochastic.model import check_team_view
@@ -134,7 +135,7 @@ class MonitorNode(Node):
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
-            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos(), drain=1000),
+            subscribe_json(self, (Visit, Visits), topics.VISITS, self.on_visits, stream_qos(), drain=1000),
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos()),
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos()),
         ]
@@ -269,6 +270,29 @@ class MonitorNode(Node):
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
         self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
         self.live.visit(v.robot, v.arrive, v.depart)
+
+    def on_visits(self, msg: Visit | Visits) -> None:
+        """A ``visit`` or a robot's ``visits`` batch: every vertex checked before any is recorded."""
+        if isinstance(msg, Visit):
+            self.on_visit(msg)
+            return
+        vs = msg.visits
+        if not vs:
+            return
+        if self.inst is None or self.tracker is None:
+            if len(self.early) + len(vs) > 100_000:
+                raise MessageError("visits: more than 100000 visits before the instance; dropped")
+            self.early.extend(vs)
+            return
+        idx = self.inst.idx
+        try:
+            pos = [idx(v.vertex) for v in vs]
+        except InstanceError as exc:
+            raise MessageError(f"visits: {exc}") from None
+        add = self.tracker.add
+        for p, v in zip(pos, vs):
+            add(p, v.arrive, v.depart, v.robot, v.plan_id)
+        self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
 
     def on_status(self, st: Status) -> None:
         if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots

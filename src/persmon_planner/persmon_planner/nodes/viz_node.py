@@ -19,12 +19,12 @@ from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from persmon_msgs_json import Instance as InstanceMsg
-from persmon_msgs_json import Plan, Status, Visit, topics
+from persmon_msgs_json import Plan, Status, Visit, Visits, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from .. import markers as mk
 from ..instance import instance_from_dict
-from .common import now_s, spin_node, subscribe_json, use_sim_time
+from .common import each_visit, now_s, spin_node, subscribe_json, use_sim_time
 
 MARKERS = "/persmon/markers"
 _KIND = {"sphere": Marker.SPHERE, "text": Marker.TEXT_VIEW_FACING, "line_list": Marker.LINE_LIST}
@@ -58,7 +58,7 @@ class VizNode(Node):
         self.sent_arrays = 0
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
         subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos())
-        subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos())
+        subscribe_json(self, (Visit, Visits), topics.VISITS, each_visit(self, self.on_visit), stream_qos())
         subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
         self.plan: Plan | None = None
         self.timer = self.create_timer(1.0 / rate, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -16,13 +16,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import String
 
-from persmon_msgs_json import Detection, DetectionReport, MessageError, Plan, Status, TruthEvents, Visit, topics
+from persmon_msgs_json import Detection, DetectionReport, MessageError, Plan, Status, TruthEvents, Visit, Visits, topics
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..instance import instance_from_dict
 from ..world import AttackJudge, EventWorld, parse_attack
-from .common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 TRUTH_CHUNK = 10_000  # events per truth message (well below max_walk_length)
 
@@ -65,7 +65,7 @@ class WorldNode(Node):
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
-            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos()),
+            subscribe_json(self, (Visit, Visits), topics.VISITS, each_visit(self, self.on_visit), stream_qos()),
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos()),
         ]
         self.timer = self.create_timer(0.05, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
