@@ -42,14 +42,14 @@ def clock_speedup(log: Path, duration: float) -> float | None:
     return duration / (stamps["stop"] - stamps["start"])
 
 
-def run(inst: Path, robots: int, speed: str, duration: float, out: Path) -> dict:
+def run(inst: Path, robots: int, speed: str, duration: float, out: Path, window: float) -> dict:
     from persmon_msgs_json import Plan
     from persmon_planner.instance import load_instance
     from persmon_planner.plans import evaluate_walk_plan
 
     args = [str(BIN / "persmon"), "demo", "--instance", str(inst), "--algorithm", "latency-walks",
             "--robots", str(robots), "--duration", str(duration), "--speed", speed, "--out", str(out),
-            "--timeout", str(600), "--drain-timeout", "300"]
+            "--timeout", str(600), "--drain-timeout", "300", "--window", str(window)]
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     t0 = time.monotonic()
@@ -83,6 +83,7 @@ def main() -> int:
     ap.add_argument("--speeds", nargs="*", default=None, help="free-running speed-ups to try")
     ap.add_argument("--duration", type=float, default=None, help="sim s per run (default 20000; quick 5000)")
     ap.add_argument("--no-lockstep", action="store_true")
+    ap.add_argument("--window", type=float, default=1000.0, help="lockstep: sim s the clock may run ahead")
     a = ap.parse_args()
     sizes = a.sizes or ([10] if a.quick else [10, 20])
     speeds = a.speeds or (["1000"] if a.quick else ["200", "1000", "2000"])
@@ -94,16 +95,17 @@ def main() -> int:
     rows = []
     load = os.getloadavg()
     print(f"# {datetime.now():%Y-%m-%d %H:%M}, {os.cpu_count()} cores, load average {load[0]:.1f} "
-          f"(other processes share the machine)", flush=True)
+          f"(other processes share the machine); {duration:g} sim s per run, lockstep window {a.window:g} sim s",
+          flush=True)
     print(f"{'robots':>6} {'n':>4} {'clock':>9} {'achieved':>9} {'wall s':>7} {'max|obs-pred|':>14} {'lost':>5} "
-          f"{'replans':>8} {'behind':>7} {'max lag':>8} {'ok':>4}", flush=True)
+          f"{'replans':>8} {'behind':>7} {'max lag':>8} {'ok':>4} {'load':>5}", flush=True)
     for R in sizes:
         n = 10 * R
         inst = OUT / f"n{n}.json"
         # as `persmon generate latency --n N --seed 1`
         save_instance(draw_latency_constraints(random_knn_instance(n, seed=1), seed=1), inst)
         for sp in speeds + ([] if a.no_lockstep else ["max"]):
-            row = run(inst, R, sp, duration, OUT / f"r{R}_{sp}")
+            row = run(inst, R, sp, duration, OUT / f"r{R}_{sp}", a.window)
             row["n"] = n
             rows.append(row)
             if "error" in row:
@@ -112,7 +114,7 @@ def main() -> int:
             ach = f"{row['achieved']:.0f}x" if row["achieved"] else "-"
             print(f"{R:>6} {n:>4} {(sp + 'x') if sp != 'max' else 'lockstep':>9} {ach:>9} {row['wall_s']:>7.0f} "
                   f"{row['max_err']:>14.3g} {row['lost']:>5} {row['replans']:>8} {row['behind']:>7} "
-                  f"{row['max_lag']:>8.0f} {'yes' if row['exact'] else 'NO':>4}", flush=True)
+                  f"{row['max_lag']:>8.0f} {'yes' if row['exact'] else 'NO':>4} {os.getloadavg()[0]:>5.1f}", flush=True)
     (OUT / "throughput.json").write_text(json.dumps(rows, indent=1) + "\n")
     for R in sizes:
         free = [r for r in rows if r["robots"] == R and r["speed"] != "max" and r.get("exact")]

@@ -55,7 +55,9 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pace", default="", choices=["", "free", "lockstep"],
                    help="clock pace: free (default) or lockstep (never more than --window ahead of the nodes' "
                         "progress; the default with --speed max)")
-    p.add_argument("--window", type=float, default=200.0, help="lockstep: sim s the clock may run ahead")
+    p.add_argument("--window", type=float, default=1000.0,
+                   help="lockstep: sim s the clock may run ahead of the slowest node (each catch-up costs every "
+                        "node a few wake-ups, so a small window is slow on a loaded machine)")
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=None,
                    help="wall seconds before giving up (default: 1.5 x duration / speed + 60 s for start-up)")

@@ -66,6 +66,7 @@ def patrol_nodes(
     viz: bool = True,
     record: str = "",
     visit_batch: int = 100,
+    robot_tick: float = 0.05,
 ) -> list[NodeSpec]:
     """Clock, planner, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters.
     ``pace``/``window``: the clock's (``lockstep``: never more than ``window`` sim s ahead of the robots'
@@ -76,7 +77,9 @@ def patrol_nodes(
     with ``base_params["engine"] == "irsim"`` one ``base_sim`` in the root namespace serves every robot.
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
     ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key.
-    ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message."""
+    ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message;
+    ``robot_tick``: wall s between an ideal-motion walk robot's steps (each step of 22 processes costs the
+    machine a wake-up; its visits are exact whatever the step)."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
@@ -108,6 +111,8 @@ def patrol_nodes(
                                   "visit_batch": int(visit_batch)}
         if base:
             params.update(motion="base", initial_pose=True)
+        elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)
+            params["tick"] = float(robot_tick)
         if record:  # the first visits (a base's arrival at its start vertex) wait for the recorder (and viz) too
             params["visit_readers"] = 2 + bool(viz)
         params.update((robot_params or {}).get(k, {}))
