@@ -35,7 +35,7 @@ def rss_mb(pid: int) -> float | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=1e6)
-    ap.add_argument("--window", type=float, default=200.0, help="lockstep window, sim s")
+    ap.add_argument("--window", type=float, default=1000.0, help="lockstep window, sim s")
     ap.add_argument("--report-period", type=float, default=1000.0, help="monitor report period, sim s")
     ap.add_argument("--timeout", type=float, default=3600.0, help="wall s")
     a = ap.parse_args()
@@ -53,7 +53,8 @@ def main() -> int:
     for f in ("summary.json", "visits.csv"):
         (OUT / f).unlink(missing_ok=True)
     specs = patrol_nodes(robots=robots, algorithm="orienteering-greedy", speed=0.0, stop_at=a.duration,
-                         output_dir=str(OUT), report_period=a.report_period, pace="lockstep", window=a.window)
+                         output_dir=str(OUT), report_period=a.report_period, pace="lockstep", window=a.window,
+                         viz=False)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     load = os.getloadavg()[0]
     print(f"# soak: default patrol, {robots} robots, {a.duration:g} sim s, lockstep (window {a.window:g}); "
@@ -103,10 +104,11 @@ def main() -> int:
     total = walls.get(f"{checkpoints[-1]:g}", 0.0)
     print(f"\nmonitor: {s['visits']} visits to t={s['time']:g}; max |observed - exact| = {worst:.3g}; "
           f"losses {ev.count('robot_lost')}, re-plans {ev.count('replan')}; {a.duration / max(total, 1e-9):.0f}x "
-          f"over {total:.0f} wall s")
+          f"over {total:.0f} wall s; load average at the end {os.getloadavg()[0]:.1f}")
     (OUT / "soak.json").write_text(json.dumps({"memory_mb": mem, "wall_s": walls, "max_error": worst,
                                                "losses": ev.count("robot_lost"), "replans": ev.count("replan"),
-                                               "visits": s["visits"], "load": load}, indent=1) + "\n")
+                                               "visits": s["visits"], "load": load,
+                                               "load_end": os.getloadavg()[0]}, indent=1) + "\n")
     return code
 
 
