@@ -103,8 +103,9 @@ ROBUST_RUNS = [  # (label, instance, seed, L, psi, T, thesis numbers v_lim / v_i
 ]
 
 
-# budgets (attackers, P_lim/P_inf evaluations, CRN attackers, robust evaluations per warm start)
-ROBUST_BUDGET = {"ch5:1": (400, 2000, 80, 120), "ch5:2": (300, 1500, 50, 80)}
+# budgets (held-out attackers, P_lim/P_inf evaluations, CRN attackers of the search (3x for the choice),
+# evaluations per robust search; best responses get half)
+ROBUST_BUDGET = {"ch5:1": (400, 2000, 120, 200), "ch5:2": (300, 1500, 80, 120)}
 
 
 def run_robust(quick: bool, out: Path | None, only: list[int] | None = None) -> int:

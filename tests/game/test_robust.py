@@ -21,6 +21,7 @@ from persmon_planner.game.robust import (
     model_objectives,
     observe_counts,
     robust_defender,
+    robust_score,
     worst_case,
 )
 from persmon_planner.game.simulate import play_attacker
@@ -111,12 +112,36 @@ def test_prediction_matches_simulated_attackers(small_spec, small_chain, model):
 
 
 def test_robust_defender_lowers_the_worst_case(small_spec, small_chain):
+    """In-sample: the kept chain's score (max + tie-break mean) is no higher than any warm start's, each best
+    response is no worse for its model than the start it came from, and the reported values are the models'."""
     qT, gL = UniformInt(10, 20), Uniform(0.0, 3.0)
     objs = model_objectives(small_spec, qT, gL, ["oracle", "mle", "bayes"], attackers=30, seed=7, samples=20)
     P2 = random_chain(small_spec.adjacency, np.random.default_rng(8))
-    r = robust_defender(small_spec, objs, {"a": small_chain, "b": P2}, max_evals=30, seed=0)
+    starts = {"a": small_chain, "b": P2}
+    r = robust_defender(small_spec, objs, starts, max_evals=30, seed=0)
     assert irreducible(r.P) and np.allclose(r.P.sum(axis=1), 1)
-    assert r.value <= min(r.starts.values()) + 1e-12
+    assert robust_score(objs, r.P) <= min(robust_score(objs, P) for P in starts.values()) + 1e-12
     assert r.value == pytest.approx(worst_case(objs, r.P))
     assert r.value == pytest.approx(max(v.payoff for v in r.per_model.values()))
     assert set(r.per_model) == {"oracle", "mle", "bayes"}
+    assert {f"BR_{m}" for m in objs} <= set(r.candidates)
+    for m, obj in objs.items():
+        assert r.candidates[f"BR_{m}"]["payoffs"][m] <= min(obj(P) for P in starts.values()) + 1e-12
+    assert r.candidates[r.start]["score"] == pytest.approx(min(c["score"] for c in r.candidates.values()))
+
+
+def test_robust_defender_keeps_the_candidate_best_on_fresh_attackers(small_spec, small_chain):
+    """With a validation set (independent CRN attackers) the chain kept is the candidate whose score there is
+    lowest, recomputed here from the candidates' validation payoffs; the in-sample score may prefer another."""
+    qT, gL = UniformInt(10, 20), Uniform(0.0, 3.0)
+    objs = model_objectives(small_spec, qT, gL, ["oracle", "mle"], attackers=20, seed=7, samples=20)
+    val = model_objectives(small_spec, qT, gL, ["oracle", "mle"], attackers=20, seed=7, samples=20, stream=8)
+    assert not np.array_equal(next(iter(val.values())).crn.U, next(iter(objs.values())).crn.U)
+    P2 = random_chain(small_spec.adjacency, np.random.default_rng(8))
+    r = robust_defender(small_spec, objs, {"a": small_chain, "b": P2}, max_evals=20, seed=0, validation=val)
+    scores = {k: c["validation_score"] for k, c in r.candidates.items()}
+    assert r.start == min(scores, key=scores.get)
+    assert scores[r.start] == pytest.approx(robust_score(val, r.P))
+    # the validation score is the max + 0.1 mean of the models' payoffs on the fresh attackers
+    vals = [o(r.P) for o in val.values()]
+    assert scores[r.start] == pytest.approx(max(vals) + 0.1 * np.mean(vals))

@@ -126,7 +126,12 @@ def test_cli_robust_defender_json_small(capsys):
         for c in row.values():
             assert 0 <= c["renege_fraction"] <= 1 and c["attacker_payoff_se"] >= 0
             assert -5 <= c["mean_attacker_payoff"] <= 10
-    assert res["P_robust"]["optimisation"]["value"] <= min(res["P_robust"]["optimisation"]["start_values"].values())
+    opt = res["P_robust"]["optimisation"]
+    # the chain kept is the candidate (warm starts, best responses, searches) best on the validation attackers
+    cands = opt["candidates"]
+    assert {"P_lim", "P_inf", "BR_oracle", "BR_mle"} <= set(cands)
+    assert opt["start"] == min(cands, key=lambda k: cands[k]["validation_score"])
+    assert opt["value"] == pytest.approx(cands[opt["start"]]["worst"])
     bad = ap.parse_args(["game", "ch5:1", "--L", "8", "--psi", "5", "--rho", "5", "--models", "mle,nope"])
     with pytest.raises(ValueError, match="--models"):
         bad.func(bad)

@@ -51,7 +51,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--robust-attackers", type=int, default=100,
                    help="common-random-number attackers per model in the robust objective (default 100)")
     p.add_argument("--robust-evals", type=int, default=400,
-                   help="objective evaluations per warm start (P_lim, P_inf) of the robust search (default 400)")
+                   help="objective evaluations per robust search (two searches, from the best of P_lim, P_inf "
+                        "and each model's best response, those half as many; default 400)")
     p.add_argument("--figure", default=None,
                    help="figure path (default out/game-<instance>.png, like the demo's out/); 'none' to skip")
     p.add_argument("--json", action="store_true", help="print the results as JSON")

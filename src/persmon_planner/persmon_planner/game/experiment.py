@@ -57,7 +57,8 @@ class GameConfig:
     defender: Literal["thesis", "robust"] = "thesis"  # "robust": also P_robust (game.robust)
     models: tuple[str, ...] = ("oracle", "mle", "bayes")  # attacker models of the robust defender and the cross table
     robust_attackers: int = 100  # CRN attackers per model in the robust objective
-    robust_evals: int = 400  # objective evaluations per warm start of the robust search
+    robust_evals: int = 400  # evaluations per robust search (game.robust.robust_defender; best responses: half)
+    robust_validation_attackers: int | None = None  # per model, choosing P_robust (None: 3 x robust_attackers)
     extra: dict = field(default_factory=dict)
 
 
@@ -134,8 +135,9 @@ def run_game(inst: Instance, cfg: GameConfig) -> dict:
             rep["predicted"] = {m: o.value(P).as_dict() for m, o in objs.items()}
             rep["worst_case_predicted"] = max(v["payoff"] for v in rep["predicted"].values())
         if name == "P_robust":
-            rep["optimisation"] = {"evaluations": robust.optim.evaluations, "seconds": round(robust.seconds, 3),
-                                   "value": robust.value, "start": robust.start, "start_values": robust.starts}
+            rep["optimisation"] = {"evaluations": robust.evaluations, "seconds": round(robust.seconds, 3),
+                                   "value": robust.value, "start": robust.start, "start_values": robust.starts,
+                                   "candidates": robust.candidates}
         if name in opt:
             rep["optimisation"] = {"evaluations": opt[name].evaluations, "seconds": round(opt[name].seconds, 3),
                                    "value": opt[name].value}
@@ -177,7 +179,10 @@ def _robust(spec: GameSpec, qT: UniformInt, gL: Uniform, cfg: GameConfig, starts
 
     objs = model_objectives(spec, qT, gL, cfg.models, attackers=cfg.robust_attackers, seed=cfg.seed,
                             samples=cfg.samples)
-    r = robust_defender(spec, objs, starts, max_evals=cfg.robust_evals, time_limit=cfg.time_limit, seed=cfg.seed)
+    nval = 3 * cfg.robust_attackers if cfg.robust_validation_attackers is None else cfg.robust_validation_attackers
+    val = model_objectives(spec, qT, gL, cfg.models, attackers=nval, seed=cfg.seed, samples=cfg.samples, stream=8)
+    r = robust_defender(spec, objs, starts, max_evals=cfg.robust_evals, time_limit=cfg.time_limit, seed=cfg.seed,
+                        validation=val)
     return r, objs
 
 

@@ -32,15 +32,17 @@ its moments: ``mle`` 2m+1 passage evaluations (m directed edges), ``bayes`` ``sa
 one, all batched.
 
 **Robust defender** (:func:`robust_defender`): minimise over chains max_models mean_k Y_k^model by
-the chapter-4 direct search (Algorithm 5, via ``_ds``), from each warm start (P_lim, P_inf), the
-best kept.  The renege fractions are reported beside the payoffs.
+the chapter-4 direct search (Algorithm 5, via ``_ds``), with a small mean-over-models tie-break
+(:func:`robust_score`), from the best of the warm starts (P_lim, P_inf and each model's best
+response), the candidate kept chosen on independent common random numbers (validation).  The
+renege fractions are reported beside the payoffs.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -275,11 +277,16 @@ class ModelObjective:
 
 
 def model_objectives(spec: GameSpec, T_dist: UniformInt, Lambda_dist: Uniform, models: Iterable[str], *,
-                     attackers: int = 100, seed: int = 0, samples: int = 200) -> dict[str, ModelObjective]:
-    """One objective per model, all on the same common random numbers (same T, start and walk streams)."""
-    crn = draw_crn(spec, T_dist, attackers, [seed, 7])
+                     attackers: int = 100, seed: int = 0, samples: int = 200,
+                     stream: int = 7) -> dict[str, ModelObjective]:
+    """One objective per model, all on the same common random numbers (same T, start and walk streams);
+    another ``stream`` gives independent ones (the robust defender's validation set uses 8)."""
+    crn = draw_crn(spec, T_dist, attackers, [seed, stream])
     shared: dict = {}
     return {m: ModelObjective(spec, T_dist, Lambda_dist, m, crn=crn, samples=samples, shared=shared) for m in models}
+
+
+ROBUST_TIE_BREAK = 0.1
 
 
 def worst_case(objectives: Mapping[str, ModelObjective], P: np.ndarray) -> float:
@@ -287,40 +294,88 @@ def worst_case(objectives: Mapping[str, ModelObjective], P: np.ndarray) -> float
     return max(obj(P) for obj in objectives.values())
 
 
+def robust_score(objectives: Mapping[str, ModelObjective], P: np.ndarray, tie_break: float = ROBUST_TIE_BREAK) -> float:
+    """What the robust search minimises: ``max_m Y_m + tie_break * mean_m Y_m``.
+
+    The max alone is flat in every direction that lowers only the models that do not bind (a chain whose
+    worst case is the oracle's leaves the mle payoff free), and its kinks, where two models tie, stall a
+    direct search; the small mean term breaks both ties towards chains lower for every model.
+    """
+    vals = [obj(P) for obj in objectives.values()]
+    return max(vals) + tie_break * float(np.mean(vals))
+
+
 @dataclass
 class RobustResult:
-    """P_robust with its search record, the start it came from, and each model's prediction there."""
+    """P_robust with its search record, the candidate it came from, and each model's prediction there."""
 
     P: np.ndarray
-    value: float
+    value: float  # worst case over the models (in-sample CRN) at P
     start: str
     optim: OptimResult
     per_model: dict[str, ModelValue]
-    starts: dict[str, float]  # worst-case value at each warm start
+    starts: dict[str, float]  # worst-case value at each warm start (in-sample)
     seconds: float
+    candidates: dict[str, dict] = field(default_factory=dict)  # name -> {"worst": in-sample, "validation": ...}
+    evaluations: int = 0  # objective evaluations of every search (best responses and robust searches)
 
 
 def robust_defender(
     spec: GameSpec, objectives: Mapping[str, ModelObjective], starts: Mapping[str, np.ndarray], *,
     max_evals: int = 400, time_limit: float | None = None, seed: int = 0, gamma_min: float = 1e-3,
+    tie_break: float = ROBUST_TIE_BREAK, best_response_evals: int | None = None, searches: int = 2,
+    validation: Mapping[str, ModelObjective] | None = None,
 ) -> RobustResult:
-    """min over chains of max over models of the expected attacker payoff, by Algorithm 5 from each start."""
+    """min over chains of max over models of the expected attacker payoff (a max-min game solved by search).
+
+    1. Warm starts: the given ``starts`` (P_lim, P_inf) and, unless ``best_response_evals == 0``, each
+       model's best response: Algorithm 5 on that model's payoff alone (``best_response_evals``, default
+       ``max_evals // 2``) from the start that is best for it.  A best response is where the worst case
+       may be lowest when one model dominates (e.g. mle against P_lim).
+    2. Algorithm 5 on :func:`robust_score` from the ``searches`` warm starts with the lowest score
+       (``max_evals`` each; the search keeps its incumbent, so no result is worse in-sample than its start).
+    3. The chain kept is the candidate (every start, best response and search result) with the lowest
+       score on ``validation`` (objectives on common random numbers independent of the search's; the game
+       experiment uses 3 times as many attackers as the search), or in-sample if none: the search fits its
+       own 50-120 CRN attackers, and without a held-out choice a search result could beat P_lim in-sample
+       yet not on fresh attackers.  With a validation set as small as the search's (80 attackers on
+       instance 2, standard error about 0.6 against candidates 0.3 apart) the choice among near-equal
+       candidates was noise: it kept a best response whose held-out mle payoff was 1.4 above P_lim's.
+    """
     t0 = time.perf_counter()
-    best: tuple[str, OptimResult] | None = None
-    start_vals = {}
 
     def f(P: np.ndarray) -> float:
-        return worst_case(objectives, P)
+        return robust_score(objectives, P, tie_break)
 
-    for name, P0 in starts.items():
-        start_vals[name] = f(P0)
-        progress(f"P_robust from {name}: worst case {start_vals[name]:.4f}")
-        r = direct_search(f, P0, spec.adjacency, max_evals=max_evals, time_limit=time_limit, seed=seed,
+    cands: dict[str, tuple[np.ndarray, OptimResult | None]] = {
+        k: (np.asarray(P, float), None) for k, P in starts.items()}
+    start_vals = {name: worst_case(objectives, P) for name, (P, _) in cands.items()}
+    br_evals = max_evals // 2 if best_response_evals is None else int(best_response_evals)
+    if br_evals > 0 and len(objectives) > 1:
+        for m, obj in objectives.items():
+            first = min(starts, key=lambda k: obj(starts[k]))
+            r = direct_search(obj, starts[first], spec.adjacency, max_evals=br_evals, time_limit=time_limit,
+                              seed=seed, label=f"best response to {m} from {first}", gamma_min=gamma_min)
+            cands[f"BR_{m}"] = (r.P, r)
+    order = sorted(cands, key=lambda k: f(cands[k][0]))
+    for name in order[:searches]:
+        progress(f"P_robust from {name}: score {f(cands[name][0]):.4f}")
+        r = direct_search(f, cands[name][0], spec.adjacency, max_evals=max_evals, time_limit=time_limit, seed=seed,
                           label=f"P_robust from {name}", gamma_min=gamma_min)
-        if best is None or r.value < best[1].value:
-            best = (name, r)
-    assert best is not None
-    name, r = best
-    per = {m: obj.value(r.P) for m, obj in objectives.items()}
-    return RobustResult(P=r.P, value=r.value, start=name, optim=r, per_model=per, starts=start_vals,
-                        seconds=time.perf_counter() - t0)
+        cands[f"search from {name}"] = (r.P, r)
+    judge = objectives if validation is None else validation
+    record = {}
+    for name, (P, _) in cands.items():
+        record[name] = {"worst": worst_case(objectives, P), "score": f(P),
+                        "payoffs": {m: obj(P) for m, obj in objectives.items()}}
+        if validation is not None:
+            record[name].update(validation_worst=worst_case(validation, P),
+                                validation_score=robust_score(validation, P, tie_break))
+    best = min(cands, key=lambda k: robust_score(judge, cands[k][0], tie_break))
+    P, r = cands[best]
+    if r is None:  # a warm start itself won
+        r = OptimResult(P=P, value=f(P), evaluations=0, seconds=0.0, history=[f(P)])
+    per = {m: obj.value(P) for m, obj in objectives.items()}
+    evals = sum(o.evaluations for _, o in cands.values() if o is not None)
+    return RobustResult(P=P, value=worst_case(objectives, P), start=best, optim=r, per_model=per, starts=start_vals,
+                        seconds=time.perf_counter() - t0, candidates=record, evaluations=evals)
