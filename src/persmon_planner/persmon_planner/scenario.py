@@ -67,6 +67,8 @@ def patrol_nodes(
     team_key_file: str = "",
     viz: bool = True,
     record: str = "",
+    visit_batch: int = 100,
+    robot_tick: float = 0.05,
 ) -> list[NodeSpec]:
     """Clock, planner, world, ``robots`` robots (ids 0..robots-1) and the monitor, with their parameters
     (with ``estimate`` also the estimator).  The world (``world_params``: event_seed, change_at, ...) is
@@ -78,7 +80,10 @@ def patrol_nodes(
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``;
     with ``base_params["engine"] == "irsim"`` one ``base_sim`` in the root namespace serves every robot.
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
-    ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key."""
+    ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key.
+    ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message;
+    ``robot_tick``: wall s between an ideal-motion walk robot's steps (each step of 22 processes costs the
+    machine a wake-up; its visits are exact whatever the step)."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
@@ -112,9 +117,12 @@ def patrol_nodes(
     ]
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),
-                                  "chain_search": bool(chain_search), "objective": objective}
+                                  "chain_search": bool(chain_search), "objective": objective,
+                                  "visit_batch": int(visit_batch)}
         if base:
             params.update(motion="base", initial_pose=True)
+        elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)
+            params["tick"] = float(robot_tick)
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
         # (the robots' sensor), estimator, viz, recorder
         params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))

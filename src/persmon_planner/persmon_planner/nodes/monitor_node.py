@@ -23,12 +23,12 @@ from persmon_msgs_json import (
     Detection,
     DetectionReport,
     LatencyReport,
-    MessageError,
     Plan,
     Status,
     Token,
     TruthEvents,
     Visit,
+    Visits,
     topics,
 )
 from persmon_msgs_json import Instance as InstanceMsg
@@ -41,10 +41,10 @@ from ..monitoring import LatencyTracker, expected_gaps
 from ..stochastic.model import check_team_view
 from .common import guard, log_at_shutdown, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 from .liveness_ros import monitor_liveness
-from .monitor_detections import DetectionInputs
+from .monitor_inputs import MonitorInputs
 
 
-class MonitorNode(DetectionInputs, Node):
+class MonitorNode(MonitorInputs, Node):
     """Parameters: ``report_period`` (sim s), ``output_dir`` ('' = write nothing), ``warmup`` (sim s; earlier
     gaps are not in the maximum); ``event_rate`` (per sim s per unit psi, for f when no truth gives it),
     ``decision_lag`` (sim s a report may take); loss detection (persmon_planner.liveness, nodes/liveness_ros):
@@ -89,7 +89,7 @@ class MonitorNode(DetectionInputs, Node):
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
-            subscribe_json(self, Visit, topics.VISITS, self.on_visit, stream_qos(), drain=1000),
+            subscribe_json(self, (Visit, Visits), topics.VISITS, self.on_visits, stream_qos(), drain=1000),
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos()),
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos()),
             subscribe_json(self, DetectionReport, topics.DETECTION_REPORTS, self.on_report, stream_qos()),
@@ -131,16 +131,6 @@ class MonitorNode(DetectionInputs, Node):
             if not self.markov and not self.ledger.has_truth:
                 self.ledger.start = max(plan.start_time, now_s(self))
             self.markov = True
-
-    def on_visit(self, v: Visit) -> None:
-        if self.inst is None or self.tracker is None:
-            if len(self.early) >= 100_000:
-                raise MessageError("visit: more than 100000 visits before the instance; dropped")
-            self.early.append(v)
-            return
-        pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
-        self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
-        self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_status(self, st: Status) -> None:
         if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots
