@@ -157,6 +157,7 @@ def visits_drained(robots, monitor) -> Callable[[], bool]:
 
 
 def reports_drained(robots, world, monitor) -> Callable[[], bool]:
-    """A ``settle`` condition: every detection the world sensed for a robot was forwarded and reached the monitor."""
-    return lambda: (all(not r.report_box for r in robots) and world.sensed == sum(r.reported for r in robots)
-                    == monitor.ledger.reports)
+    """A ``settle`` condition: the world has every visit sent (it senses on each), and every detection it
+    sensed for a robot was forwarded and reached the monitor."""
+    return lambda: (world.heard == sum(r.sent for r in robots) and all(not r.report_box for r in robots)
+                    and world.sensed == sum(r.reported for r in robots) == monitor.ledger.reports)

@@ -73,7 +73,8 @@ class WorldNode(Node):
         self.sightings = 0  # (report, event) pairs in them
         self.last_truth = -float("inf")
         self.sensor_pubs: dict[int, tuple[Any, deque]] = {}  # robot -> (publisher, reports waiting for a reader)
-        self.heard = 0
+        self.heard = 0  # visits received
+        self.publishers_heard = 0
         self.truth_pub = self.create_publisher(String, topics.TRUTH_EVENTS, stream_qos())
         self.det_pub = self.create_publisher(String, topics.DETECTIONS, 10)
         self.subs = [
@@ -133,6 +134,7 @@ class WorldNode(Node):
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
         self.visits.append((pos, v.arrive))
+        self.heard += 1
         if self.events is None:
             return
         seen = self.events.active(pos, v.arrive)
@@ -189,10 +191,10 @@ class WorldNode(Node):
     def on_tick(self) -> None:
         now = now_s(self)
         self.flush()
-        if self.plan is not None and self.heard < len(self.plan.robots):
+        if self.plan is not None and self.publishers_heard < len(self.plan.robots):
             n = self.count_publishers(topics.VISITS)
             if n >= len(self.plan.robots):
-                self.heard = n
+                self.publishers_heard = n
                 self.get_logger().info(f"world: hears {n} visit publishers")
         if self.change_at > 0 and now >= self.change_at and self.events is not None:
             self.change_at = 0.0  # once
