@@ -54,6 +54,22 @@ def test_stuck_counts_wall_time_from_when_the_monitor_passed_the_robot():
     assert [e[:2] for e in ev] == [("lost", 0)] and ev[0][3].startswith("stuck")
 
 
+def test_every_robot_standing_still_at_once_is_a_stalled_machine_not_a_loss():
+    w = watch(timeout=1000.0)
+    for r in (0, 1):
+        w.on_progress(r, 50.0, 0, 1.0)
+    # the clock went on to 200 while neither robot progressed for 12 wall s (measured at load 14)
+    assert w.check(200.0, 2.0) == [] and w.check(200.0, 14.0) == []
+    assert w.live() == {0, 1}
+    w.on_progress(1, 210.0, 0, 14.5)  # robot 1 moves again, robot 0 does not: now robot 0 is stuck
+    ev = w.check(210.0, 15.0)
+    assert [e[:2] for e in ev] == [("lost", 0)] and ev[0][3].startswith("stuck"), ev
+    one = watch(robots=(0,), timeout=1000.0)  # a robot alone is judged by its own progress
+    one.on_progress(0, 50.0, 0, 1.0)
+    one.check(200.0, 2.0)
+    assert [e[:2] for e in one.check(200.0, 8.0)] == [("lost", 0)]
+
+
 def test_no_visit_is_measured_on_the_robots_own_time_and_only_with_every_visit_in():
     w = watch(robots=(0,))
     w.on_visit(0, 1.0, 2.0, 0.1)

@@ -41,7 +41,7 @@ def test_lost_robot_back_and_both_replans(ros):
     ros.pause(robots[2])  # robot 2 stalls: no visit, no heartbeat, no progress (its DDS participant lives on)
     ros.run_clock(110.0, dt=5.0)
     assert events("robot_lost") == []
-    ros.spin(2.5)  # alive but stuck: its progress stands still for more than stuck_timeout wall s
+    ros.spin(3.0)  # alive but stuck: its progress stands still for more than stuck_timeout wall s
     ros.run_clock(250.0, dt=5.0)
     lost = events("robot_lost")
     assert [e["data"]["robot"] for e in lost] == [2], [e["data"] for e in lost]

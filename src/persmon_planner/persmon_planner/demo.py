@@ -346,7 +346,13 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
     if not summary_path.exists():
         print(f"persmon demo: the monitor wrote no summary (see {out / 'logs'})", file=sys.stderr)
         return code or 1, None
-    return code, json.loads(summary_path.read_text())
+    summary = json.loads(summary_path.read_text())
+    live = summary.get("liveness") or {}
+    if live.get("behind_episodes"):
+        print(f"persmon demo: the machine could not keep up at this speed: robots fell up to "
+              f"{live.get('max_lag', 0):.0f} sim s behind the monitor ({live['behind_episodes']} 'behind' reports, "
+              f"not losses); --speed max runs as fast as the nodes keep up", flush=True)
+    return code, summary
 
 
 def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:

@@ -7,8 +7,10 @@ A robot is judged on three signals, each in the time base it is reliable in:
    side is doing, so a robot that is merely slow stays alive; a killed process or a cut link
    lets the lease expire, and the monitor's liveliness-changed callback calls ``liveliness``.
 2. **Stuck** (wall time): alive, but the simulated time the robot reports having processed has
-   not advanced for ``stuck_timeout`` wall seconds while the monitor's own time is past it (a
-   hung robot, or ``fail_at`` silence inside a live process).
+   not advanced for ``stuck_timeout`` wall seconds while the monitor's own time is past it and
+   another robot did progress in that time (a hung robot, or ``fail_at`` silence inside a live
+   process; every robot standing still at once is a stalled machine, measured at load 14 on 2
+   cores: 12 wall s).
 3. **No visits** (the robot's own simulated time): alive and progressing, every visit it says it
    sent has arrived, and yet for longer than its plan allows (``limit``, see
    ``monitoring.RobotWatch``) of *its own* processed time it has visited nothing.  Measured on
@@ -134,12 +136,18 @@ class LivenessWatch:
         if st.progress > -INF and now > st.progress:
             # waiting since the monitor's time went past the robot's (not since time stood still)
             st.waiting_wall = wall if st.waiting_wall is None else st.waiting_wall
-            if wall - max(st.progress_wall, st.waiting_wall) > self.stuck_timeout:
+            if wall - max(st.progress_wall, st.waiting_wall) > self.stuck_timeout and self._others_move(r, wall):
                 return f"stuck: no progress past t={st.progress:g} for {wall - st.waiting_wall:.1f} wall s"
         lim = self.limits.get(r)
         if lim is not None and st.received >= st.sent and st.complete - st.last_visit > lim:
             return f"no visit in {st.complete - st.last_visit:g} sim s of its own time (limit {lim:g})"
         return None
+
+    def _others_move(self, r: int, wall: float) -> bool:
+        """Another live robot progressed within ``stuck_timeout`` wall s (or there is no other): when every
+        robot stands still at once, the machine (or the clock) stalled, and that is no robot's loss."""
+        others = [o for q, o in self.robots.items() if q != r and o.lost is None and o.heard_wall is not None]
+        return not others or any(wall - o.progress_wall <= self.stuck_timeout for o in others)
 
     def _back(self, st: RobotLiveness) -> bool:
         if st.alive is False or st.progress <= st.lost_progress:

@@ -40,7 +40,8 @@ def _param(val: Any, path: str, *, positive: bool) -> float:
 
 class RobotNode(Node):
     """Parameters: ``robot_id``; ``seed`` (Markov sampling; default robot_id); ``tick`` (wall s
-    between publishing rounds); ``heartbeat`` (sim s between ``alive`` status messages);
+    between publishing rounds); ``heartbeat`` (sim s between ``alive`` status messages; and, but for
+    ``distributed`` robots, at least ``heartbeat_wall`` wall s);
     ``fail_at`` (sim s after which the robot falls silent, for failure tests; 0 = never);
     ``distributed`` (Markov plans: improve the team's chains by token passing, thesis 4.7) with
     ``objective`` (random|adversarial-time|adversarial-vertex), ``token_timeout``,
@@ -66,6 +67,8 @@ class RobotNode(Node):
         tick = float(self.declare_parameter("tick", 0.02).value)
         self.fail_at = float(self.declare_parameter("fail_at", 0.0).value)
         self.heartbeat = float(self.declare_parameter("heartbeat", 10.0).value)
+        self.heartbeat_wall = float(self.declare_parameter("heartbeat_wall", 0.5).value)
+        self.last_beat_wall = -float("inf")
         self.distributed = bool(self.declare_parameter("distributed", False).value)
         self.objective = str(self.declare_parameter("objective", "random").value)
         self.token_timeout = float(self.declare_parameter("token_timeout", 30.0).value)
@@ -318,8 +321,12 @@ class RobotNode(Node):
         if self.fail_at and t >= self.fail_at:
             return  # fallen silent (failure injection)
         self.step_agent(t)
-        if t - self.last_beat >= self.heartbeat:
-            self.last_beat = t
+        # at most one heartbeat every heartbeat_wall wall s too (a fast clock would otherwise make the
+        # planner and the monitor read hundreds a second); distributed robots judge each other by
+        # heartbeats in simulated time, so theirs follow the simulated period only
+        if t - self.last_beat >= self.heartbeat and (
+                self.distributed or time.monotonic() - self.last_beat_wall >= self.heartbeat_wall):
+            self.last_beat, self.last_beat_wall = t, time.monotonic()
             pid = self.segments[-1][2] if self.segments else -1
             data: dict[str, Any] = {"robot": self.robot_id, "plan_id": pid}
             if self.agent is not None:  # the agreed chain, so a monitor's view heals within a beat
