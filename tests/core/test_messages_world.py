@@ -14,7 +14,8 @@ def test_round_trips():
               DetectionReport(robot=0, vertex=3, time=0.0, events=["cam0-000017"]),
               TruthEvents(since=10.0, time=20.0, rate=0.05,
                           events=[TruthEvent(id=4, vertex="a", start=11.0, duration=3.5)]),
-              TruthEvents(since=0.0, time=0.0, rate=1.0)):
+              TruthEvents(since=0.0, time=0.0, rate=1.0),
+              TruthEvents(since=0.0, time=1.0, rate=1.0, psi={"a": 0.5}, duration_scale={"a": 2.0})):
         doc = m.to_json()
         assert type(m).from_json(doc) == m
         assert parse_any(doc) == m
@@ -47,6 +48,9 @@ TRUTH = {"type": "truth_events", "schema_version": 1, "since": 0.0, "time": 5.0,
     (TruthEvents, TRUTH, {"since": 6.0}, "time: must be >= since"),
     (TruthEvents, TRUTH, {"rate": -1}, "rate: must be >= 0"),
     (TruthEvents, TRUTH, {"events": {}}, "events: expected a list"),
+    (TruthEvents, TRUTH, {"psi": {"a": -1}}, "psi.a: must be >= 0"),
+    (TruthEvents, TRUTH, {"psi": [1]}, "psi: expected an object"),
+    (TruthEvents, TRUTH, {"duration_scale": {"a": 0}}, "duration_scale: scales must be > 0"),
     (TruthEvents, TRUTH, {"events": [{"id": 0, "vertex": "a", "start": 9.0, "duration": 1.0}]},
      "events[0].start: must lie in [since, time]"),
     (TruthEvents, TRUTH, {"events": [{"id": 0, "vertex": "a", "start": 1.0}]}, "events[0].duration: missing"),

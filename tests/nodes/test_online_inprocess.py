@@ -73,6 +73,7 @@ def test_policies_follow_a_change_of_arrival_rates(ros):
     ros.run_clock(5000.0, dt=10.0, settle=drained)
     params = [json.loads(s) for s in status[n_status:] if json.loads(s)["event"] == "params"]
     assert params, "no new parameters published after the change"
+    assert np.allclose(monitor.truth_inst.psi, psi)  # the world's truth topic told the monitor (objective)
     est = np.array([params[-1]["data"]["psi"][str(inst.ids[j])] for j in range(inst.n)])
     assert np.all(est[hot] > 2 * inst.psi[hot]), est[hot]  # moved towards 30x (slowly where rarely seen)
     after = [robots[k].agent.policy for k in range(2)]

@@ -62,7 +62,8 @@ def test_world_senses_for_the_robots_and_publishes_the_truth(ros):
 def test_truth_changes_by_parameter_and_schedule(ros):
     inst = random_stochastic_instance(6, seed=4, size=60)
     world = ros.add(WorldNode(context=ros.context, parameter_overrides=[
-        P("change_at", 200.0), P("change_psi_factor", 3.0), P("change_duration_factor", 2.0)]))
+        P("change_at", 200.0), P("change_psi_factor", 3.0), P("change_duration_factor", 2.0), P("truth_period", 10.0)]))
+    truth = ros.listen(topics.TRUTH_EVENTS, qos=stream_qos())
     early = world.set_parameters([P("true_psi", [1.0] * inst.n)])[0]
     assert not early.successful and "no Markov plan" in early.reason
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
@@ -72,6 +73,11 @@ def test_truth_changes_by_parameter_and_schedule(ros):
     assert np.allclose(world.events.model.psi, inst.psi)
     ros.run_clock(300.0, dt=10.0)
     assert np.allclose(world.events.model.psi, 3.0 * inst.psi) and world.change_at == 0.0
+    assert ros.spin_until(lambda: truth and TruthEvents.from_json(truth[-1]).psi)
+    last = TruthEvents.from_json(truth[-1])  # the truth in force travels with the events
+    assert [last.psi[str(v)] for v in inst.ids] == pytest.approx(3.0 * inst.psi)
+    assert set(last.duration_scale.values()) == {2.0}
+    assert not TruthEvents.from_json(truth[0]).psi  # before the change: the instance's
     assert [d.support_max for d in world.events.model.durations] == [2.0 * d.support_max for d in inst.durations]
     res = world.set_parameters([P("true_psi", [0.5] * inst.n)])[0]
     assert res.successful and np.allclose(world.events.model.psi, 0.5)

@@ -576,19 +576,22 @@ class TruthEvent:
 class TruthEvents(Message):
     """Ground truth for evaluation only (``/persmon/truth/events``, published by the simulated world):
     the events that appeared in ``(since, time]`` (each with ``id``, ``vertex``, ``start``,
-    ``duration``), and ``rate``, the world's events per second per unit psi.  A real deployment has
-    no such topic."""
+    ``duration``), ``rate``, the world's events per second per unit psi, and the true ``psi`` and
+    ``duration_scale`` in force (objects by vertex id, relative to the instance; {} = the instance's).
+    A real deployment has no such topic."""
 
     TYPE: ClassVar[str] = "truth_events"
     since: float = 0.0
     time: float = 0.0
     rate: float = 1.0
     events: list[TruthEvent] = field(default_factory=list)
+    psi: dict[str, float] = field(default_factory=dict)
+    duration_scale: dict[str, float] = field(default_factory=dict)
 
     def body(self) -> dict[str, Any]:  # asdict's deep copy is slow for tens of thousands of events
         return {"since": self.since, "time": self.time, "rate": self.rate,
                 "events": [{"id": e.id, "vertex": e.vertex, "start": e.start, "duration": e.duration}
-                           for e in self.events]}
+                           for e in self.events], "psi": dict(self.psi), "duration_scale": dict(self.duration_scale)}
 
     @classmethod
     def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
@@ -612,7 +615,12 @@ class TruthEvents(Message):
             evs.append(TruthEvent(id=_int(_req(e, "id", p + "."), f"{p}.id", minimum=0),
                                   vertex=_vid(_req(e, "vertex", p + "."), f"{p}.vertex"), start=start,
                                   duration=_num(_req(e, "duration", p + "."), f"{p}.duration", minimum=0.0)))
-        return cls(since=since, time=t, rate=_num(_req(d, "rate", ""), "rate", minimum=0.0), events=evs)
+        params = {}
+        for key in ("psi", "duration_scale"):
+            params[key] = {k: _num(v, f"{key}.{k}", minimum=0.0) for k, v in _dict(d.get(key, {}), key).items()}
+            if key == "duration_scale" and any(v == 0 for v in params[key].values()):
+                raise MessageError("duration_scale: scales must be > 0")
+        return cls(since=since, time=t, rate=_num(_req(d, "rate", ""), "rate", minimum=0.0), events=evs, **params)
 
 
 @dataclass

@@ -76,6 +76,15 @@ class EventWorld:
         self.model = StochasticModel(inst)
         self.max_duration = max(self.max_duration, float(self.model.T))
 
+    def truth(self) -> dict[str, dict[str, float]]:
+        """The true psi and duration scales in force, by vertex id ({} where the instance's hold)."""
+        ids = self.inst.ids
+        out: dict[str, dict[str, float]] = {"psi": {}, "duration_scale": {}}
+        for key, arr in (("psi", self.true_psi), ("duration_scale", self.true_scale)):
+            if arr is not None:
+                out[key] = {str(ids[j]): float(arr[j]) for j in range(self.inst.n)}
+        return out
+
     # ------------------------------------------------------------------ events
     def generate_to(self, t: float) -> None:
         """Draw the events that appear up to ``t`` under the current truth, in whole blocks of ``block`` s

@@ -11,6 +11,7 @@ from typing import Any
 
 from persmon_msgs_json import Detection, DetectionReport, MessageError, TruthEvents, Visit, Visits
 
+from .. import measurement as ms
 from ..instance import InstanceError
 
 
@@ -19,6 +20,7 @@ class MonitorInputs:
     ``/persmon/detections``."""
 
     ledger: Any
+    truth_inst: Any
     tracker: Any
     early: list
     live: Any
@@ -69,6 +71,8 @@ class MonitorInputs:
         """The simulated world's ground truth (evaluation only): every event, detected or not."""
         self.need_instance("truth_events")
         evs = [(e.id, self.inst.idx(e.vertex), e.start, e.duration) for e in msg.events]  # raises before a change
+        if msg.psi or msg.duration_scale:  # the objective is then evaluated under the truth
+            self.truth_inst = ms.believed_instance(self.inst, {"psi": msg.psi, "duration_scale": msg.duration_scale})
         self.ledger.add_truth(msg.since, msg.time, msg.rate, evs)
 
     def need_instance(self, what: str) -> None:

@@ -74,7 +74,8 @@ class MonitorNode(MonitorInputs, Node):
         self.status_log: list[dict[str, Any]] = []
         self.recovery: dict[str, Any] | None = None
         self.view = ms.TeamView()
-        self.believed = None  # the instance with the latest published estimates (for the team objective)
+        self.believed = None  # the instance with the latest published estimates, and the truth when known:
+        self.truth_inst = None  # the team objective is evaluated under the truth, else the estimates
         self.attack_results: list[dict[str, Any]] = []
         self.ledger: DetectionLedger | None = None
         self.markov = False
@@ -150,7 +151,7 @@ class MonitorNode(MonitorInputs, Node):
             self.adopt(team)
 
     def adopt(self, team: dict[str, Any]) -> None:
-        rec = self.view.adopt(team, self.believed, now_s(self))
+        rec = self.view.adopt(team, self.truth_inst or self.believed, now_s(self))
         if rec is not None:
             self.emit("objective", rec["time"], **{k: v for k, v in rec.items() if k not in ("time", "chains")})
 

@@ -186,7 +186,7 @@ class WorldNode(Node):
             lo = since if k == 0 else part[0]["start"]
             hi = until if k + TRUTH_CHUNK >= len(new) else new[k + TRUTH_CHUNK]["start"]
             publish_json(self, self.truth_pub, TruthEvents(since=lo, time=hi, rate=ev.rate,
-                                                           events=[TruthEvent(**e) for e in part]))
+                                                           events=[TruthEvent(**e) for e in part], **ev.truth()))
 
     def on_tick(self) -> None:
         now = now_s(self)
