@@ -11,238 +11,30 @@ MessageError before any other work is done.  This module imports nothing from RO
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar
 
-SCHEMA_VERSION = 1
-
-
-class MessageError(ValueError):
-    """A message document is malformed; the text names the field and the problem."""
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Size limits checked before any work on a received document (node parameters of the same names).
-
-    ``max_message_bytes``: the UTF-8 length of the JSON text; ``max_depth``: nesting of objects and
-    lists; ``max_vertices`` / ``max_edges``: of an instance document (its metric closure costs
-    O(n^2) memory); ``max_robots``: entries of a plan; ``max_walk_length``: vertices of one robot's
-    walk (also bounds a chain's vertices with ``max_vertices``).  The defaults are two orders of
-    magnitude above the largest instance benchmarked (200 vertices, 20 robots).
-    """
-
-    max_message_bytes: int = 8 * 2**20
-    max_depth: int = 32
-    max_vertices: int = 2000
-    max_edges: int = 100_000
-    max_robots: int = 1000
-    max_walk_length: int = 100_000
-
-
-DEFAULT_LIMITS = Limits()
-_INT_BOUND = 2**63
-
-
-class _DupDict(dict):
-    """A parsed JSON object that had a key twice (``dup``: the first such key); refused by check_tree."""
-
-    dup: str = ""
-
-
-def _pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    d = dict(pairs)
-    if len(d) != len(pairs):
-        seen: set[str] = set()
-        dd = _DupDict(d)
-        dd.dup = next(k for k, _ in pairs if k in seen or seen.add(k))  # type: ignore[func-returns-value]
-        return dd
-    return d
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
-
-
-def check_tree(doc: Any, limits: Limits = DEFAULT_LIMITS) -> None:
-    """Refuse what JSON cannot carry or what would hurt later: nesting deeper than ``max_depth``,
-    NaN and Infinity, integers of more than 64 bits, duplicated keys.  Iterative (no recursion);
-    raises MessageError naming the path (``robots[0].holds[2]: ...``)."""
-    stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
-    while stack:
-        v, path, depth = stack.pop()
-        if isinstance(v, dict):
-            if depth >= limits.max_depth:
-                raise MessageError(f"{path or '<document>'}: nested deeper than max_depth={limits.max_depth}")
-            if isinstance(v, _DupDict):
-                raise MessageError(f"{_join(path, v.dup)}: duplicated key")
-            for k, x in v.items():
-                if not isinstance(k, str):
-                    raise MessageError(f"{path or '<document>'}: object keys must be strings, got {k!r}")
-                if isinstance(x, (dict, list, float, int)):
-                    stack.append((x, _join(path, k), depth + 1))
-        elif isinstance(v, (list, tuple)):
-            if depth >= limits.max_depth:
-                raise MessageError(f"{path or '<document>'}: nested deeper than max_depth={limits.max_depth}")
-            for i, x in enumerate(v):
-                if isinstance(x, (dict, list, tuple, float, int)):
-                    stack.append((x, f"{path}[{i}]", depth + 1))
-        elif isinstance(v, float):
-            if not math.isfinite(v):
-                raise MessageError(f"{path or '<document>'}: {v!r} is not a JSON number")
-        elif isinstance(v, int) and not isinstance(v, bool) and not -_INT_BOUND <= v < _INT_BOUND:
-            raise MessageError(f"{path or '<document>'}: integer out of range (more than 64 bits)")
-
-
-def loads(doc: str | bytes, limits: Limits = DEFAULT_LIMITS, tree: bool = True) -> Any:
-    """Parse JSON text for a message: every failure is a MessageError, checked in the order of their
-    cost (size, then decoding, then check_tree unless ``tree`` is false: Message.admit runs it after
-    the cheap size checks of the message type)."""
-    if isinstance(doc, str):
-        size = len(doc) if len(doc) * 4 <= limits.max_message_bytes else len(doc.encode("utf-8", "surrogatepass"))
-    elif isinstance(doc, (bytes, bytearray)):
-        size = len(doc)
-    else:
-        raise MessageError(f"<document>: expected JSON text, got {type(doc).__name__}")
-    if size > limits.max_message_bytes:
-        raise MessageError(f"<document>: {size} bytes, more than max_message_bytes={limits.max_message_bytes}")
-    try:
-        d = json.loads(doc, object_pairs_hook=_pairs)
-    except json.JSONDecodeError as exc:
-        raise MessageError(f"<document>: not valid JSON ({exc.msg} at char {exc.pos})") from None
-    except RecursionError:
-        raise MessageError(f"<document>: nested deeper than max_depth={limits.max_depth}") from None
-    except ValueError as exc:  # e.g. an integer of more than sys.get_int_max_str_digits() digits, bad UTF-8
-        raise MessageError(f"<document>: not valid JSON ({str(exc)[:120]})") from None
-    if tree:
-        check_tree(d, limits)
-    return d
-
-
-# ----------------------------------------------------------------------------- field checks
-def _req(d: dict[str, Any], key: str, where: str) -> Any:
-    if key not in d:
-        raise MessageError(f"{where}{key}: missing")
-    return d[key]
-
-
-def _num(v: Any, path: str, *, minimum: float | None = None, allow_inf: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise MessageError(f"{path}: expected a number, got {_short(v)}")
-    try:
-        v = float(v)
-    except OverflowError:
-        raise MessageError(f"{path}: expected a finite number, got an integer of {v.bit_length()} bits") from None
-    if math.isnan(v) or (math.isinf(v) and not allow_inf):
-        raise MessageError(f"{path}: expected a finite number, got {v!r}")
-    if minimum is not None and v < minimum:
-        raise MessageError(f"{path}: must be >= {minimum}, got {v!r}")
-    return v
-
-
-def _short(v: Any) -> str:
-    """repr for an error message, cut short (a hostile value may be megabytes long)."""
-    r = repr(v) if not isinstance(v, int) or v.bit_length() < 200 else f"an integer of {v.bit_length()} bits"
-    return r if len(r) <= 80 else r[:77] + "..."
-
-
-def _int(v: Any, path: str, *, minimum: int | None = None) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise MessageError(f"{path}: expected an integer, got {_short(v)}")
-    if not -_INT_BOUND <= v < _INT_BOUND:
-        raise MessageError(f"{path}: integer out of range (more than 64 bits)")
-    if minimum is not None and v < minimum:
-        raise MessageError(f"{path}: must be >= {minimum}, got {v!r}")
-    return v
-
-
-def _vid(v: Any, path: str) -> Any:
-    if isinstance(v, bool) or not isinstance(v, (int, str)):
-        raise MessageError(f"{path}: expected a vertex id (integer or string), got {_short(v)}")
-    if isinstance(v, int) and not -_INT_BOUND <= v < _INT_BOUND:
-        raise MessageError(f"{path}: integer out of range (more than 64 bits)")
-    return v
-
-
-def _str(v: Any, path: str) -> str:
-    if not isinstance(v, str):
-        raise MessageError(f"{path}: expected a string, got {_short(v)}")
-    return v
-
-
-def _list(v: Any, path: str, *, nonempty: bool = False) -> list:
-    if not isinstance(v, list):
-        raise MessageError(f"{path}: expected a list, got {type(v).__name__}")
-    if nonempty and not v:
-        raise MessageError(f"{path}: must not be empty")
-    return v
-
-
-def _dict(v: Any, path: str) -> dict:
-    if not isinstance(v, dict):
-        raise MessageError(f"{path}: expected an object, got {type(v).__name__}")
-    return v
-
-
-def _finite_or_none(x: float) -> float | None:
-    """JSON has no infinity: unbounded values travel as null."""
-    return None if x is None or (isinstance(x, float) and math.isinf(x)) else x
-
-
-class Message:
-    """Base: ``to_json``/``from_json`` with a type tag and schema version."""
-
-    TYPE: ClassVar[str] = ""
-
-    def body(self) -> dict[str, Any]:
-        return asdict(self)  # type: ignore[call-overload]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"type": self.TYPE, "schema_version": SCHEMA_VERSION, **self.body()}
-
-    def to_json(self) -> str:
-        return json.dumps(self.to_dict(), separators=(",", ":"), allow_nan=False)
-
-    @classmethod
-    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Message:  # pragma: no cover
-        raise NotImplementedError
-
-    @classmethod
-    def from_json(cls, doc: str | bytes | dict[str, Any], limits: Limits | None = None):
-        """Parse and validate; raises MessageError naming the field, and nothing else."""
-        limits = limits or DEFAULT_LIMITS
-        if isinstance(doc, (str, bytes, bytearray)):
-            doc = loads(doc, limits, tree=False)
-        return cls.from_doc(doc, limits)
-
-    @classmethod
-    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
-        """The message type's size limits, checked before anything walks the document (any shape)."""
-
-    @classmethod
-    def admit(cls, doc: Any, limits: Limits = DEFAULT_LIMITS) -> dict[str, Any]:
-        """Type tag, schema version, the size limits, then :func:`check_tree`: everything but the fields."""
-        d = _dict(doc, "<document>")
-        t = d.get("type", cls.TYPE)
-        if t != cls.TYPE:
-            raise MessageError(f"type: expected {cls.TYPE!r}, got {_short(t)}")
-        ver = d.get("schema_version")
-        if ver != SCHEMA_VERSION:
-            raise MessageError(f"schema_version: expected {SCHEMA_VERSION}, got {_short(ver)}")
-        cls.sizes(d, limits)
-        check_tree(d, limits)
-        return d
-
-    @classmethod
-    def from_doc(cls, doc: Any, limits: Limits = DEFAULT_LIMITS, admitted: bool = False):
-        """``from_json`` of a decoded document (``admitted``: :meth:`admit` has already passed)."""
-        d = doc if admitted else cls.admit(doc, limits)
-        try:
-            return cls.parse(d, limits)
-        except RecursionError:  # cannot happen after check_tree; kept so that nothing but MessageError leaves
-            raise MessageError("<document>: nested too deeply") from None
+from ._base import (  # noqa: F401 (re-exported: the message API lives here)
+    _INT_BOUND,
+    DEFAULT_LIMITS,
+    SCHEMA_VERSION,
+    Limits,
+    Message,
+    MessageError,
+    _dict,
+    _finite_or_none,
+    _int,
+    _join,
+    _list,
+    _num,
+    _req,
+    _short,
+    _str,
+    _vid,
+    check_tree,
+    loads,
+)
+from .sensing import DetectionReport, TruthEvent, TruthEvents  # noqa: F401
 
 
 # ----------------------------------------------------------------------------- messages
@@ -521,106 +313,6 @@ class Detection(Message):
             raise MessageError(f"kind: expected 'summary', 'event' or 'attack', got {_short(kind)}")
         return cls(kind=kind, time=_num(_req(d, "time", ""), "time", minimum=0.0),
                    data=_dict(d.get("data", {}), "data"))
-
-
-def _event_id(v: Any, path: str) -> Any:
-    """An event id: an integer >= 0 or a non-empty string of at most 128 characters."""
-    if isinstance(v, str):
-        if not v or len(v) > 128:
-            raise MessageError(f"{path}: expected a non-empty string of at most 128 characters, got {_short(v)}")
-        return v
-    return _int(v, path, minimum=0)
-
-
-@dataclass
-class DetectionReport(Message):
-    """Robot ``robot`` standing at ``vertex`` detected the events ``events`` at ``time`` (simulated seconds).
-
-    What a sensor reports (thesis 4.2: an event is detected when a robot arrives while it lasts), one
-    message per sighting, with the ids of every event seen in it (an id: an integer >= 0 or a non-empty
-    string of at most 128 characters).  Reports of one event by several robots (or twice) count once.
-    A sensor node publishes these on ``/robot_<k>/sensed``; the robot forwards them, signed, on
-    ``/persmon/detection_reports`` (README, "Sensors").
-    """
-
-    TYPE: ClassVar[str] = "detection_report"
-    robot: int = 0
-    vertex: Any = 0
-    time: float = 0.0
-    events: list[Any] = field(default_factory=list)
-
-    @classmethod
-    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
-        ev = d.get("events")
-        if isinstance(ev, list) and len(ev) > limits.max_walk_length:
-            raise MessageError(f"events: {len(ev)} entries, more than max_walk_length={limits.max_walk_length}")
-
-    @classmethod
-    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> DetectionReport:
-        return cls(robot=_int(_req(d, "robot", ""), "robot", minimum=0),
-                   vertex=_vid(_req(d, "vertex", ""), "vertex"),
-                   time=_num(_req(d, "time", ""), "time", minimum=0.0),
-                   events=[_event_id(e, f"events[{k}]")
-                           for k, e in enumerate(_list(_req(d, "events", ""), "events", nonempty=True))])
-
-
-@dataclass
-class TruthEvent:
-    id: int
-    vertex: Any
-    start: float
-    duration: float
-
-
-@dataclass
-class TruthEvents(Message):
-    """Ground truth for evaluation only (``/persmon/truth/events``, published by the simulated world):
-    the events that appeared in ``(since, time]`` (each with ``id``, ``vertex``, ``start``,
-    ``duration``), ``rate``, the world's events per second per unit psi, and the true ``psi`` and
-    ``duration_scale`` in force (objects by vertex id, relative to the instance; {} = the instance's).
-    A real deployment has no such topic."""
-
-    TYPE: ClassVar[str] = "truth_events"
-    since: float = 0.0
-    time: float = 0.0
-    rate: float = 1.0
-    events: list[TruthEvent] = field(default_factory=list)
-    psi: dict[str, float] = field(default_factory=dict)
-    duration_scale: dict[str, float] = field(default_factory=dict)
-
-    def body(self) -> dict[str, Any]:  # asdict's deep copy is slow for tens of thousands of events
-        return {"since": self.since, "time": self.time, "rate": self.rate,
-                "events": [{"id": e.id, "vertex": e.vertex, "start": e.start, "duration": e.duration}
-                           for e in self.events], "psi": dict(self.psi), "duration_scale": dict(self.duration_scale)}
-
-    @classmethod
-    def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
-        ev = d.get("events")
-        if isinstance(ev, list) and len(ev) > limits.max_walk_length:
-            raise MessageError(f"events: {len(ev)} entries, more than max_walk_length={limits.max_walk_length}")
-
-    @classmethod
-    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> TruthEvents:
-        since = _num(_req(d, "since", ""), "since", minimum=0.0)
-        t = _num(_req(d, "time", ""), "time", minimum=0.0)
-        if t < since:
-            raise MessageError(f"time: must be >= since ({since}), got {t}")
-        evs = []
-        for k, e in enumerate(_list(_req(d, "events", ""), "events")):
-            p = f"events[{k}]"
-            e = _dict(e, p)
-            start = _num(_req(e, "start", p + "."), f"{p}.start", minimum=0.0)
-            if not since <= start <= t:
-                raise MessageError(f"{p}.start: must lie in [since, time] = [{since}, {t}], got {start}")
-            evs.append(TruthEvent(id=_int(_req(e, "id", p + "."), f"{p}.id", minimum=0),
-                                  vertex=_vid(_req(e, "vertex", p + "."), f"{p}.vertex"), start=start,
-                                  duration=_num(_req(e, "duration", p + "."), f"{p}.duration", minimum=0.0)))
-        params = {}
-        for key in ("psi", "duration_scale"):
-            params[key] = {k: _num(v, f"{key}.{k}", minimum=0.0) for k, v in _dict(d.get(key, {}), key).items()}
-            if key == "duration_scale" and any(v == 0 for v in params[key].values()):
-                raise MessageError("duration_scale: scales must be > 0")
-        return cls(since=since, time=t, rate=_num(_req(d, "rate", ""), "rate", minimum=0.0), events=evs, **params)
 
 
 @dataclass
