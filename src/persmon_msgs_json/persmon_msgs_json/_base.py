@@ -116,6 +116,13 @@ def loads(doc: str | bytes, limits: Limits = DEFAULT_LIMITS, tree: bool = True) 
 
 
 # ----------------------------------------------------------------------------- field checks
+def _cap_entries(d: dict[str, Any], key: str, limits: Limits, what: str = "entries") -> None:
+    """Refuse ``d[key]`` when it is a list of more than ``max_walk_length`` entries (before any parsing)."""
+    v = d.get(key)
+    if isinstance(v, list) and len(v) > limits.max_walk_length:
+        raise MessageError(f"{key}: {len(v)} {what}, more than max_walk_length={limits.max_walk_length}")
+
+
 def _req(d: dict[str, Any], key: str, where: str) -> Any:
     if key not in d:
         raise MessageError(f"{where}{key}: missing")

@@ -21,6 +21,7 @@ from ._base import (  # noqa: F401 (re-exported: the message API lives here)
     Limits,
     Message,
     MessageError,
+    _cap_entries,
     _dict,
     _finite_or_none,
     _int,
@@ -220,9 +221,7 @@ class Visits(Message):
 
     @classmethod
     def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
-        vs = d.get("visits")
-        if isinstance(vs, list) and len(vs) > limits.max_walk_length:
-            raise MessageError(f"visits: {len(vs)} visits, more than max_walk_length={limits.max_walk_length}")
+        _cap_entries(d, "visits", limits, "visits")
 
     @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Visits:

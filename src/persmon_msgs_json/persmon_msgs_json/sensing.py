@@ -8,7 +8,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from ._base import DEFAULT_LIMITS, Limits, Message, MessageError, _dict, _int, _list, _num, _req, _short, _vid
+from ._base import (
+    DEFAULT_LIMITS,
+    Limits,
+    Message,
+    MessageError,
+    _cap_entries,
+    _dict,
+    _int,
+    _list,
+    _num,
+    _req,
+    _short,
+    _vid,
+)
 
 
 def _event_id(v: Any, path: str) -> Any:
@@ -39,9 +52,7 @@ class DetectionReport(Message):
 
     @classmethod
     def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
-        ev = d.get("events")
-        if isinstance(ev, list) and len(ev) > limits.max_walk_length:
-            raise MessageError(f"events: {len(ev)} entries, more than max_walk_length={limits.max_walk_length}")
+        _cap_entries(d, "events", limits)
 
     @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> DetectionReport:
@@ -83,9 +94,7 @@ class TruthEvents(Message):
 
     @classmethod
     def sizes(cls, d: dict[str, Any], limits: Limits) -> None:
-        ev = d.get("events")
-        if isinstance(ev, list) and len(ev) > limits.max_walk_length:
-            raise MessageError(f"events: {len(ev)} entries, more than max_walk_length={limits.max_walk_length}")
+        _cap_entries(d, "events", limits)
 
     @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> TruthEvents:

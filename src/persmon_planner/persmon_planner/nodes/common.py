@@ -144,6 +144,29 @@ def each_visit(node: Node, on_visit: Callable[[Visit], None]) -> Callable[[Visit
 LATCHED_READER_DEPTH = 100
 
 
+class VisitPublishers:
+    """Logs ``<who>: hears N visit publishers`` once every robot's visit publisher is matched.
+
+    ``persmon demo`` starts the clock only after every reader of ``/persmon/visits`` has logged
+    it, because a visit published before DDS matched a reader is lost to that reader.
+    """
+
+    def __init__(self, node: Node, who: str) -> None:
+        self.node, self.who = node, who
+        self.announced = 0  # the team size last announced
+
+    def check(self, robots: int) -> None:
+        """Call on each tick with the team size of the plan in force (0 before a plan)."""
+        if robots <= self.announced:
+            return
+        from persmon_msgs_json import topics
+
+        n = self.node.count_publishers(topics.VISITS)
+        if n >= robots:
+            self.announced = robots
+            self.node.get_logger().info(f"{self.who}: hears {n} visit publishers")
+
+
 def latched_reader(qos):
     """A reader of a latched topic (transient local, depth 1) keeps ``LATCHED_READER_DEPTH`` samples.
 

@@ -21,7 +21,7 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 from ..detections import DetectionLedger
 from ..instance import instance_from_dict
 from ..online import OnlineTracker
-from .common import each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import VisitPublishers, each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class EstimatorNode(Node):
@@ -41,7 +41,7 @@ class EstimatorNode(Node):
         self.durations = bool(self.declare_parameter("estimate_durations", True).value)
         self.inst = None
         self.plan: Plan | None = None
-        self.heard = 0
+        self.visit_publishers = VisitPublishers(self, "estimator")
         self.tracker: OnlineTracker | None = None
         self.ledger: DetectionLedger | None = None
         self.vert: list[int] = []
@@ -92,11 +92,7 @@ class EstimatorNode(Node):
 
     def on_tick(self) -> None:
         now = now_s(self)
-        if self.plan is not None and self.heard < len(self.plan.robots):
-            n = self.count_publishers(topics.VISITS)
-            if n >= len(self.plan.robots):
-                self.heard = n
-                self.get_logger().info(f"estimator: hears {n} visit publishers")
+        self.visit_publishers.check(len(self.plan.robots) if self.plan is not None else 0)
         if self.tracker is None or now - self.last_update < self.report_period - 1e-6:  # clock ns rounding
             return
         self.last_update = now

@@ -39,7 +39,16 @@ from ..detections import DetectionLedger
 from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, expected_gaps
 from ..stochastic.model import check_team_view
-from .common import guard, log_at_shutdown, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import (
+    VisitPublishers,
+    guard,
+    log_at_shutdown,
+    now_s,
+    publish_json,
+    spin_node,
+    subscribe_json,
+    use_sim_time,
+)
 from .liveness_ros import monitor_liveness
 from .monitor_inputs import MonitorInputs
 
@@ -86,7 +95,7 @@ class MonitorNode(MonitorInputs, Node):
         self.tracker: LatencyTracker | None = None
         self.early: list[Visit] = []
         self.last_report = 0.0
-        self.heard = 0  # visit publishers matched when last logged (the demo starts the clock once all are)
+        self.visit_publishers = VisitPublishers(self, "monitor")
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
@@ -171,11 +180,7 @@ class MonitorNode(MonitorInputs, Node):
 
     def on_tick(self) -> None:
         now = now_s(self)
-        if self.plan is not None and self.heard < len(self.plan.robots):
-            n = self.count_publishers(topics.VISITS)
-            if n >= len(self.plan.robots):
-                self.heard = n
-                self.get_logger().info(f"monitor: hears {n} visit publishers")
+        self.visit_publishers.check(len(self.plan.robots) if self.plan is not None else 0)
         self.live.tick(now)
         if self.end.due(now):
             self.last_report = -math.inf  # the final report goes out now

@@ -22,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from persmon_msgs_json import topics
 
-from .common import log_at_shutdown, spin_node
+from .common import VisitPublishers, log_at_shutdown, spin_node
 
 DEFAULT_TOPICS = r"^(/persmon/.*|/clock|/robot_\d+/(pose|odom|goal_pose))$"
 LATCHED = {topics.INSTANCE, topics.PLAN}
@@ -78,7 +78,7 @@ class RecorderNode(Node):
         self.output = str(self.declare_parameter("output", "").value)
         self.pattern = re.compile(str(self.declare_parameter("topics", DEFAULT_TOPICS).value))
         robots = int(self.declare_parameter("robots", 0).value)
-        self.robots, self.heard = robots, False
+        self.robots, self.visit_publishers = robots, VisitPublishers(self, "recorder")
         if not self.output:
             raise ValueError("output: the bag directory to write is required")
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -101,9 +101,7 @@ class RecorderNode(Node):
     def discover(self) -> None:
         """Subscribe to every matching topic not yet recorded; log once every robot's visit
         publisher is known (the demo starts the clock after that: a visit sent before is lost)."""
-        if not self.heard and (n := self.count_publishers(topics.VISITS)) >= self.robots:
-            self.heard = True
-            self.get_logger().info(f"recorder: hears {n} visit publishers")
+        self.visit_publishers.check(self.robots)
         for name, types in self.get_topic_names_and_types():
             if name in self.conns or not self.pattern.match(name) or not types:
                 continue

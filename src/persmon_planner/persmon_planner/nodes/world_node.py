@@ -34,7 +34,7 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..instance import instance_from_dict
 from ..world import AttackJudge, EventWorld, parse_attack
-from .common import each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import VisitPublishers, each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 TRUTH_CHUNK = 10_000  # events per truth message (well below max_walk_length)
 
@@ -74,7 +74,7 @@ class WorldNode(Node):
         self.last_truth = -float("inf")
         self.sensor_pubs: dict[int, tuple[Any, deque]] = {}  # robot -> (publisher, reports waiting for a reader)
         self.heard = 0  # visits received
-        self.publishers_heard = 0
+        self.visit_publishers = VisitPublishers(self, "world")
         self.truth_pub = self.create_publisher(String, topics.TRUTH_EVENTS, stream_qos())
         self.det_pub = self.create_publisher(String, topics.DETECTIONS, 10)
         self.subs = [
@@ -191,11 +191,7 @@ class WorldNode(Node):
     def on_tick(self) -> None:
         now = now_s(self)
         self.flush()
-        if self.plan is not None and self.publishers_heard < len(self.plan.robots):
-            n = self.count_publishers(topics.VISITS)
-            if n >= len(self.plan.robots):
-                self.publishers_heard = n
-                self.get_logger().info(f"world: hears {n} visit publishers")
+        self.visit_publishers.check(len(self.plan.robots) if self.plan is not None else 0)
         if self.change_at > 0 and now >= self.change_at and self.events is not None:
             self.change_at = 0.0  # once
             self.set_true_arrivals((self.inst.psi * self.change_psi).tolist())
