@@ -40,7 +40,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=3600.0, help="wall s")
     a = ap.parse_args()
     from persmon_msgs_json import Plan
-    from persmon_planner.demo import _sim_time, launch, stop, wait_caught_up, wait_ready
+    from persmon_planner.demo_processes import _sim_time, launch, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
     from persmon_planner.latency.planners import plan_latency
     from persmon_planner.plans import evaluate_walk_plan

@@ -129,7 +129,7 @@ class Net:
 
 def start(specs, net: Net, out: Path) -> list:
     """Every node as a process; robots inside their namespaces, each with its own DDS profile."""
-    from persmon_planner.demo import _own_group
+    from persmon_planner.demo_processes import _own_group
 
     bindir = Path(sys.executable).parent
     (out / "logs").mkdir(parents=True, exist_ok=True)
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     if why:
         print(f"netns_patrol: network namespaces unavailable here ({why}); skipping", flush=True)
         return SKIP
-    from persmon_planner.demo import _sim_time, stop, wait_caught_up, wait_ready
+    from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
     from persmon_planner.scenario import default_instance_path, patrol_nodes
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from persmon_msgs_json import Plan
 
-from .demo_processes import (  # noqa: F401 (the demo's process API, also used by bench/soak.py)
+from .demo_processes import (  # noqa: F401 (re-exported: the demo's process API)
     _sim_time,
     default_timeout,
     launch,
