@@ -11,6 +11,16 @@ time it left, decided by :class:`persmon_robot.schedule.ScheduleKeeper`.  With `
 it also publishes the pose its plan has at the start on ``initialpose``
 (``PoseWithCovarianceStamped``; for simulators: on a localised real robot leave it off).
 
+The progress the robot reports (``/persmon/progress/robot_<k>``: processed time, visits complete up
+to) follows its base's odometry, not its own clock: it knows of an arrival only from odometry
+stamped at it, so with the base's reports late (its process starved on a loaded machine) the robot
+is late with them, which the monitor reports as *behind* ("the machine cannot keep up"), and a base
+that sends nothing at all leaves the robot's progress standing, which the monitor declares *stuck*
+after its ``stuck_timeout`` wall s.  (Judged on the robot's own clock, 3 wall s of late odometry at
+60x looked like "no visit for longer than the plan allows": the robot was dropped from the plan.)
+``odom_slack`` (sim s, default 1): odometry this much older than the robot's clock still counts as
+current (a base stamps it in steps).
+
 Status events on ``/persmon/status``: ``stalled`` (no progress for ``stall_timeout`` sim s, data:
 robot, vertex, distance, since), ``base_moving`` (progress again), ``bad_odom`` (a non-finite
 odometry message, dropped; at most one event per ``stall_timeout``).  Heartbeats gain
@@ -64,6 +74,7 @@ class BaseMotion:
         self.stall_timeout = float(node.declare_parameter("stall_timeout", 60.0).value)
         self.initial_pose = bool(node.declare_parameter("initial_pose", False).value)
         self.goal_stamp = str(node.declare_parameter("goal_stamp", "departure").value)
+        self.odom_slack = float(node.declare_parameter("odom_slack", 1.0).value)
         if self.radius <= 0 or not math.isfinite(self.radius):
             raise ValueError(f"arrival_radius: must be a finite number > 0, got {self.radius}")
         if self.goal_stamp not in ("departure", "now"):
@@ -120,7 +131,10 @@ class BaseMotion:
             span = float(np.max(inst.distance[np.isfinite(inst.distance)])) if inst.n > 1 else 1.0
             self.waiting_since = start
             self.keeper = ScheduleKeeper(self.planned, start, arrival_radius=self.radius,
-                                         stall_timeout=self.stall_timeout, chunk=max(span, 1.0), hold_until=hold)
+                                         stall_timeout=self.stall_timeout, chunk=max(span, 1.0), hold_until=hold,
+                                         report_slack=self.odom_slack)
+            if self.pose is not None:
+                self.keeper.hear(self.pose[0])
         else:
             self.keeper.replan(start)
 
@@ -158,6 +172,8 @@ class BaseMotion:
             t = t_now  # an unstamped message: now
         self.odom_count += 1
         self.pose = (t, float(p.x), float(p.y))
+        if self.keeper is not None:
+            self.keeper.hear(t)
         if not self.ready:
             if self.init_p is not None and math.hypot(p.x - self.init_p[0], p.y - self.init_p[1]) > self.radius:
                 return  # not placed yet (initialpose re-sent each tick until it is)
@@ -244,6 +260,11 @@ class BaseMotion:
         elif self.was_stalled and not k.stalled:
             self.was_stalled = False
             self.status("base_moving", t, lateness=k.lateness(t))
+
+    def known_until(self, t: float) -> tuple[float, float]:
+        """(processed, complete) to report at ``t``: from the base's odometry (ScheduleKeeper.known_until),
+        so a lagging base makes the robot *behind*, not visit-less; ``(t, t)`` before any plan."""
+        return (t, t) if self.keeper is None else self.keeper.known_until(t)
 
     def heartbeat_data(self, t: float) -> dict[str, Any]:
         k = self.keeper

@@ -330,9 +330,13 @@ class RobotNode(Node):
             self.outbox.append((wrap_for(self, topics.VISITS, msg), chunk[0].arrive, len(chunk)))
 
     def report_progress(self, t: float) -> None:
-        """Processed up to ``t``; every visit published (``sent`` of them) up to ``complete``, which stops
-        at the first visit still waiting in the outbox."""
-        self.progress.publish(t, sent=self.sent, complete=min(t, self.outbox[0][1]) if self.outbox else t)
+        """Processed up to ``t`` (driving a base: up to its latest odometry, BaseMotion.known_until); every
+        visit published (``sent`` of them) up to ``complete``, which stops at the first visit still
+        waiting in the outbox."""
+        done = t
+        if self.base is not None:
+            t, done = self.base.known_until(t)
+        self.progress.publish(t, sent=self.sent, complete=min(done, self.outbox[0][1]) if self.outbox else done)
 
     def on_tick(self) -> None:
         t = now_s(self)

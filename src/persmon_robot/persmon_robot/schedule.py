@@ -7,6 +7,14 @@ it leaves every visit at ``max(actual arrival, planned departure)``, the rule
 ``persmon_planner.latency.robustness`` simulates.  A base that makes no progress towards its goal
 for longer than ``stall_timeout`` is *stalled*; a late base that keeps closing in is not.
 
+What the robot may report as known (:meth:`ScheduleKeeper.known_until`) comes from the base's
+reports, not from its own clock: it learns of an arrival only from a report stamped at it, so
+with the reports late (the base's process starved on a loaded machine, its link slow) the robot
+is late with them, which the monitor reads as "behind", not as "no visit" (a loss).  While the
+base travels, an arrival can also come stamped before the latest report: a simulator that was
+itself late starts a goal at the departure it was sent for (``base_sim``), so until a report shows
+the base closing in, the visits are known only up to the departure.
+
 :func:`vertex_positions` gives the points a base drives to: the instance's ``x``, ``y`` when they
 are pairwise distinct; otherwise (absent from the file, which leaves every vertex at (0, 0), or
 repeated) a deterministic layout by classical multidimensional scaling of the metric closure,
@@ -103,7 +111,7 @@ class ScheduleKeeper:
 
     def __init__(self, planned: Callable[[float, float], list[Target]], start: float, *, arrival_radius: float,
                  stall_timeout: float, chunk: float = 50.0, progress_eps: float = 0.01,
-                 hold_until: float | None = None) -> None:
+                 hold_until: float | None = None, report_slack: float = 1.0) -> None:
         if arrival_radius <= 0 or not math.isfinite(arrival_radius):
             raise ValueError(f"arrival_radius: must be a finite number > 0, got {arrival_radius!r}")
         if stall_timeout <= 0:
@@ -124,6 +132,13 @@ class ScheduleKeeper:
         self.stalled = False
         self.late = 0.0  # lateness at the last departure (>= 0)
         self.visits: list[ActualVisit] = []
+        self.start = float(start)
+        self.heard = -math.inf  # stamp of the latest position report
+        self.first_heard: float | None = None  # travelling: the first report stamped at or after the departure
+        self.underway = False  # travelling: a report has shown the base nearer the goal than one before
+        self.report_slack = float(report_slack)
+        if not (self.report_slack >= 0 and math.isfinite(self.report_slack)):
+            raise ValueError(f"report_slack: must be a finite number >= 0, got {report_slack!r}")
 
     # ------------------------------------------------------------------ the planned stream
     def _fill(self, tries: int = 64) -> None:
@@ -157,13 +172,48 @@ class ScheduleKeeper:
         self.current, self.travelling = nxt, True
         # progress is judged from now on (a late departure is back-dated, the base's motion is not)
         self.sent_at, self.best, self.last_progress, self.stalled = dep, math.inf, max(dep, t), False
+        self.first_heard, self.underway = None, False
         return nxt, dep
+
+    def hear(self, t: float) -> None:
+        """A position report stamped ``t`` (every one, travelling or not; :meth:`observe` calls it too)."""
+        self.heard = max(self.heard, t)
+        if self.travelling and self.first_heard is None and t >= self.sent_at:
+            self.first_heard = t
+
+    def known_until(self, t: float) -> tuple[float, float]:
+        """At robot time ``t``: (processed, complete), the times up to which the base has reported and
+        up to which every visit is known, each at most ``t`` and at least the start.
+
+        *processed* is the latest report plus ``report_slack`` (a base stamps its reports in steps: an
+        ir-sim world step, a real base's odometry period; the slack keeps a merely discretised base
+        from looking late, and lets a run end at the clock's last time).  *complete* is capped where
+        a later arrival could still lie: holding, at the departure decided (a late robot's departure
+        can precede the latest report); travelling, at the departure until a report shows the base
+        nearer the goal than one before (it has taken the goal: what it reports from then on is of
+        this move), or until reports stamped after the departure have shown no progress for
+        ``stall_timeout`` (a blocked base: the visits it is not making are known not to happen).
+        Otherwise, and with nothing left to visit, the latest report."""
+        heard = self.heard
+        if self.travelling:
+            since = self.first_heard if self.first_heard is not None else math.inf
+            cap = heard if self.underway or heard - since > self.stall_timeout else self.sent_at
+        elif self.peek() is not None:
+            cap = min(heard, self.leave_at)
+        else:
+            cap = heard
+        lo = self.start
+        proc = min(t, max(lo, heard + self.report_slack))
+        return proc, min(proc, max(lo, cap + self.report_slack))
 
     def observe(self, t: float, distance: float) -> ActualVisit | None:
         """A position report at ``t``, ``distance`` from the current goal; returns the visit on arrival."""
+        self.hear(t)
         if not self.travelling or self.current is None:
             return None
         if distance < self.best - self.eps:
+            if math.isfinite(self.best):  # nearer than an earlier report: the base has taken this goal
+                self.underway = True
             self.best, self.last_progress = distance, max(t, self.last_progress)
             self.stalled = False
         if distance > self.radius:
