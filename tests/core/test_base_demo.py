@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import re
 import subprocess
 import sys
 from pathlib import Path
 
-import conftest
 import numpy as np
-import pytest
 
 from persmon_msgs_json import Plan
 from persmon_planner.instance import load_instance
@@ -46,11 +43,11 @@ def test_base_demo_runs_end_to_end(tmp_path):
     assert "base motion on /robot_0/goal_pose, /robot_0/odom" in (logs / "persmon_robot_0.log").read_text()
 
 
-def _violations(out: Path, *extra: str, env: dict[str, str] | None = None) -> tuple[int, int]:
+def _violations(out: Path, *extra: str) -> tuple[int, int]:
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--motion", "base", "--speed-cv", "0.2", "--duration", "1200",
                         "--speed", "60", "--out", str(out), "--timeout", "200", *extra],
-                       capture_output=True, text=True, timeout=300, env=env)
+                       capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     m = re.search(r"base motion: (\d+) of (\d+) gaps", p.stdout)
     assert m, p.stdout
@@ -58,22 +55,16 @@ def _violations(out: Path, *extra: str, env: dict[str, str] | None = None) -> tu
     return int(m.group(1)), int(m.group(2))
 
 
-@pytest.mark.flaky(reruns=1)  # once in CI the risk run had 17 of 70 gaps over r(v) (137 here every time); cause open
 def test_risk_plan_has_fewer_violations_on_the_same_noisy_bases(tmp_path):
     """Issue 9: the same noisy run (speed_cv 0.2, the same base seeds) with a plan made by
     ``--risk 0.05`` has fewer gaps over r(v) than the plan for exact travel.  Over 1200 sim s the
     Monte Carlo predicts about 7.6 for the exact-travel plan (15.2 per 2400 s, README) and 0.2 for
-    the risk plan, so ``plain > risk`` fails by chance with probability below 1e-3."""
+    the risk plan, so ``plain > risk`` fails by chance with probability below 1e-3.  (Once in CI the
+    risk run had 17 of 70: a base's odometry came a few wall s late on the loaded machine and the
+    monitor dropped its robot from the plan; robots now report progress from their base's
+    odometry, tests/core/test_schedule_keeper_liveness.py.)"""
     plain, n_plain = _violations(tmp_path / "plain")
-    # the second run gets a ROS domain of its own: a base_sim of the first run still stopping would
-    # otherwise publish on the same /robot_<k>/odom (once seen in CI: 17 of 70 gaps over r(v))
-    got = conftest.acquire_domain()
-    assert got is not None
-    try:
-        risk, n_risk = _violations(tmp_path / "risk", "--risk", "0.05",
-                                   env={**os.environ, "ROS_DOMAIN_ID": str(got[0])})
-    finally:
-        conftest.release_domain(got[1])
+    risk, n_risk = _violations(tmp_path / "risk", "--risk", "0.05")
     print(f"exact-travel plan: {plain} of {n_plain} gaps over r(v); --risk 0.05: {risk} of {n_risk}")
     assert n_plain > 100 and n_risk > 100
     assert risk < plain and risk / n_risk <= 0.05
