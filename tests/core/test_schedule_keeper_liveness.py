@@ -63,9 +63,10 @@ class ModelBase:
 
 
 def run(frozen: tuple[float, float] = (2.0, 8.0), *, own_clock: bool = False, blocked: bool = False,
-        silent: bool = False, wall_end: float = 12.0):
+        silent: bool = False, wall_end: float = 12.0, stop: float = math.inf):
     """Robot and monitor keep up; the base's process stands still over ``frozen`` (wall s; ``silent``:
-    from its start on, for good).  Returns (visits, the watch's events, the watch)."""
+    from its start on, for good); the clock stands still at ``stop``.  Returns (visits, the watch's
+    events, the watch)."""
     keeper = ScheduleKeeper(planned, 0.0, arrival_radius=0.5, stall_timeout=120.0, chunk=60.0)
     base = ModelBase(blocked)
     watch = LivenessWatch(stuck_timeout=10.0, join_timeout=30.0)
@@ -73,15 +74,17 @@ def run(frozen: tuple[float, float] = (2.0, 8.0), *, own_clock: bool = False, bl
     watch.liveliness(0, True, wall=0.0)
     goals: list[tuple[float, int]] = []
     visits, events, sent = [], [], 0
+    x_heard = X[0]
     for i in range(int(wall_end / TICK)):
         wall = i * TICK
-        t = SPEED * wall
+        t = min(SPEED * wall, stop)
         if not (frozen[0] <= wall < frozen[1]) and not (silent and wall >= frozen[0]):
             reports, goals = base.tick(t, goals), []
         else:
             reports = []
         for stamp, x in reports:
             keeper.hear(stamp)
+            x_heard = x
             if keeper.travelling:
                 v = keeper.observe(stamp, abs(x - X[keeper.current.vertex]))
                 if v is not None:
@@ -89,8 +92,9 @@ def run(frozen: tuple[float, float] = (2.0, 8.0), *, own_clock: bool = False, bl
                     sent += 1
                     watch.on_visit(0, v.arrive, v.depart, wall)
         due = keeper.due(t)
-        if due is not None:
+        if due is not None:  # as BaseMotion.send_due
             goals.append((due[1], due[0].vertex))
+            keeper.sent_from(abs(X[due[0].vertex] - x_heard))
         proc, done = (t, t) if own_clock else keeper.known_until(t)
         watch.on_progress(0, proc, sent, wall, done)
         events += watch.check(t, wall)
@@ -128,6 +132,15 @@ def test_a_blocked_base_and_a_silent_base_are_still_lost():
     assert lost and lost[0][3].startswith("stuck"), events
 
 
+def test_a_run_ends_with_every_visit_known():
+    """The clock stops at 600 while the base is 3 wall s late: it catches up at the last time (its goals
+    back-dated) and the robot's reports then hold every visit up to 600, as the monitor's drain needs."""
+    visits, events, watch = run(frozen=(7.0, 10.5), stop=600.0)
+    assert [e[0] for e in events] == ["behind"], events
+    assert watch.caught_up(600.0) and watch.robots[0].complete >= 600.0
+    assert len(visits) == 20 and exact(visits)  # every planned arrival 30 k - 5 <= 600
+
+
 def test_known_until_caps():
     k = ScheduleKeeper(planned, 0.0, arrival_radius=0.5, stall_timeout=120.0, report_slack=1.0)
     assert k.known_until(50.0) == (0.0, 0.0)  # nothing heard: the start
@@ -140,3 +153,10 @@ def test_known_until_caps():
     k.observe(46.0, 24.0)  # nearer: under way, later reports are of this move
     assert k.known_until(50.0) == (47.0, 47.0)
     assert k.known_until(46.5) == (46.5, 46.5)  # never past the robot's clock
+    k.observe(48.0, 0.0)  # arrived at 48; holds until the planned departure 30
+    assert k.due(49.0) is not None
+    k.sent_from(25.0)  # where it stood when the goal went out
+    k.observe(49.0, 25.0)
+    assert k.known_until(50.0)[1] == 48.0 + 1.0  # a report from where it stood: not under way yet
+    k.observe(50.0, 24.5)  # the first report nearer than where it stood
+    assert k.known_until(50.0)[1] == 50.0

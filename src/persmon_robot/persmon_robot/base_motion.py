@@ -209,6 +209,8 @@ class BaseMotion:
         tgt, dep = due
         after = k.peek()
         goal = self.xy[tgt.vertex]
+        if self.pose is not None:  # where the base stands: progress (and having taken the goal) is judged from it
+            k.sent_from(float(math.hypot(goal[0] - self.pose[1], goal[1] - self.pose[2])))
         if after is not None and after.vertex != tgt.vertex:
             head = self.xy[after.vertex] - goal
         elif self.pose is not None:

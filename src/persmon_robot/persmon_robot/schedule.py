@@ -175,6 +175,11 @@ class ScheduleKeeper:
         self.first_heard, self.underway = None, False
         return nxt, dep
 
+    def sent_from(self, distance: float) -> None:
+        """The base stood ``distance`` from the goal just sent: a report nearer than that shows it under way."""
+        if math.isfinite(distance) and self.travelling:
+            self.best = min(self.best, float(distance))
+
     def hear(self, t: float) -> None:
         """A position report stamped ``t`` (every one, travelling or not; :meth:`observe` calls it too)."""
         self.heard = max(self.heard, t)
@@ -190,9 +195,10 @@ class ScheduleKeeper:
         from looking late, and lets a run end at the clock's last time).  *complete* is capped where
         a later arrival could still lie: holding, at the departure decided (a late robot's departure
         can precede the latest report); travelling, at the departure until a report shows the base
-        nearer the goal than one before (it has taken the goal: what it reports from then on is of
-        this move), or until reports stamped after the departure have shown no progress for
-        ``stall_timeout`` (a blocked base: the visits it is not making are known not to happen).
+        nearer the goal than where it stood (:meth:`sent_from`) or than a report before (it has taken
+        the goal: what it reports from then on is of this move), or until reports stamped after the
+        departure have shown no progress for ``stall_timeout`` (a blocked base: the visits it is not
+        making are known not to happen).
         Otherwise, and with nothing left to visit, the latest report."""
         heard = self.heard
         if self.travelling:
