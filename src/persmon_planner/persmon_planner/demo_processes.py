@@ -39,12 +39,14 @@ def _env() -> dict[str, str]:
 
 def wait_ready(out: Path, specs, timeout: float) -> bool:
     """Wait until every robot, the monitor, the world and the estimator have logged that they hold the first
-    plan, and the readers of visits (monitor, world, estimator, recorder) that they have matched every
-    robot's visit publisher (a visit sent before that is lost to them)."""
+    plan, the readers of visits (monitor, world, estimator, recorder) that they have matched every
+    robot's visit publisher (a visit sent before that is lost to them), and a robot driving a base
+    that its base is ready (placed, its goal_pose reader matched: a goal sent before is lost)."""
     keys = {"robot": ("plan 0 from",), "monitor": ("monitor: plan 0", "monitor: hears "),
             "recorder": ("recording ", "recorder: hears "), "world": ("world: plan 0", "world: hears "),
             "estimator": ("estimator: plan 0", "estimator: hears ")}
-    need = {s.name: keys[s.executable] for s in specs if s.executable in keys}
+    need = {s.name: keys[s.executable] + (("base ready on",) if s.parameters.get("motion") == "base" else ())
+            for s in specs if s.executable in keys}
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         done = [n for n, key in need.items()

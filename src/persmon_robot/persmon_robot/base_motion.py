@@ -177,7 +177,10 @@ class BaseMotion:
         if not self.ready:
             if self.init_p is not None and math.hypot(p.x - self.init_p[0], p.y - self.init_p[1]) > self.radius:
                 return  # not placed yet (initialpose re-sent each tick until it is)
+            if self.goal_pub.get_subscription_count() == 0:
+                return  # its goal_pose reader not matched yet: a goal sent now would be lost (seen under load)
             self.ready = True
+            self.node.get_logger().info(f"robot {self.node.robot_id}: base ready on {self.ns}/odom at t={t:g}")
         self.process(t)
 
     def process(self, t: float) -> None:
@@ -237,7 +240,8 @@ class BaseMotion:
                 self.init_pub.publish(self.init_msg)
             if not self.silent_reported and t - self.waiting_since > self.stall_timeout:
                 self.silent_reported = True
-                why = "no odometry" if self.odom_count == 0 else "base not at the initial pose"
+                why = ("no odometry" if self.odom_count == 0 else "no reader of goal_pose"
+                       if self.goal_pub.get_subscription_count() == 0 else "base not at the initial pose")
                 self.node.get_logger().warning(f"robot {self.node.robot_id}: base stalled ({why}) for "
                                                f"{t - self.waiting_since:g} sim s; first goal not sent")
                 self.status("stalled", t, vertex=None, distance=None, since=self.waiting_since, reason=why)
@@ -265,8 +269,14 @@ class BaseMotion:
 
     def known_until(self, t: float) -> tuple[float, float]:
         """(processed, complete) to report at ``t``: from the base's odometry (ScheduleKeeper.known_until),
-        so a lagging base makes the robot *behind*, not visit-less; ``(t, t)`` before any plan."""
-        return (t, t) if self.keeper is None else self.keeper.known_until(t)
+        so a lagging base makes the robot *behind*, not visit-less; ``(t, t)`` before any plan, the
+        plan's start until the base is ready (placed, and its ``goal_pose`` reader matched)."""
+        if self.keeper is None:
+            return t, t
+        if not self.ready:  # waiting for the base: it stands, and a base that never answers leaves the robot stuck
+            s = min(t, self.keeper.start)
+            return s, s
+        return self.keeper.known_until(t)
 
     def heartbeat_data(self, t: float) -> dict[str, Any]:
         k = self.keeper
