@@ -175,6 +175,8 @@ class BaseMotion:
         if self.keeper is not None:
             self.keeper.hear(t)
         if not self.ready:
+            if self.initial_pose and self.keeper is None:
+                return  # the initial pose comes with the plan: ready once the base stands there
             if self.init_p is not None and math.hypot(p.x - self.init_p[0], p.y - self.init_p[1]) > self.radius:
                 return  # not placed yet (initialpose re-sent each tick until it is)
             if self.goal_pub.get_subscription_count() == 0:

@@ -19,6 +19,9 @@ base at rest since before a goal's stamp starts at the stamp (the robot node sta
 the departure it decided, which at high simulation speed can be a tick in the past); otherwise at
 once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival.
 
+An initial pose stamped at or before the latest goal's stamp is stale (sent before that goal,
+delivered after it: the two topics are not ordered with each other) and ignored with a warning.
+
 Bad input is logged and dropped, with a ``base_goal_rejected`` status event: a goal with
 non-finite values, in a frame other than ``map``, or farther than ``goal_margin`` (default: half
 the diagonal of the vertices' bounding box, at least 10) outside that box.
@@ -143,6 +146,7 @@ class BaseSimNode(Node):
         self.at_vertex: int | None = None  # the vertex the base is at (rest) or left from
         self.edge_from: int | None = None
         self.last_pub = -math.inf
+        self.last_goal = -math.inf  # stamp of the latest accepted goal (an initial pose stamped before it is stale)
         self.goals = 0
         self.rejected = 0
         self.box: tuple[np.ndarray, np.ndarray] | None = None
@@ -225,6 +229,10 @@ class BaseSimNode(Node):
             return
         t = now_s(self)
         st = stamp_s(msg.header.stamp)
+        if st <= self.last_goal:  # sent before a goal we already follow, delivered after it (another topic)
+            self.get_logger().warning(f"base {self.ns}: initial pose stamped {st:g}, before the goal being "
+                                      f"followed ({self.last_goal:g}), ignored", throttle_duration_sec=5.0)
+            return
         self.pos = np.array([p.x, p.y], dtype=float)
         self.trav, self.placed, self.rest_since = None, True, st if 0 < st <= t else t
         here = self.vertex_at(self.pos)
@@ -253,6 +261,7 @@ class BaseSimNode(Node):
             return
         goal = np.array([p.x, p.y], dtype=float)
         stamp = stamp_s(msg.header.stamp)
+        self.last_goal = max(self.last_goal, stamp if stamp > 0 else t)
         if self.trav is not None and t < self.trav.t_end:  # pre-empt: start from where it is now
             start = t
             self.pos = self.trav.position(t)  # still on the segment from edge_from

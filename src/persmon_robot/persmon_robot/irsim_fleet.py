@@ -21,7 +21,7 @@ from nav_msgs.msg import Odometry
 
 from persmon_planner.nodes.common import now_s
 
-from .base_motion import set_stamp, yaw_quaternion
+from .base_motion import set_stamp, stamp_s, yaw_quaternion
 from .irsim_world import IrsimConfig, IrsimWorld, import_irsim
 from .schedule import vertex_positions
 
@@ -52,6 +52,7 @@ class IrsimFleet:
         self.pending: dict[int, tuple[str, object]] = {}  # messages that came before the instance
         self.reported = [False] * len(self.ids)  # odometry sent at the report radius for the current goal
         self.goals = [0] * len(self.ids)
+        self.goal_stamps: dict[int, float] = {}  # robot index -> stamp of its latest accepted goal
         self.odom_pubs = [node.create_publisher(Odometry, f"{ns}/odom", 50) for ns in self.ns]
         for i, ns in enumerate(self.ns):
             node.create_subscription(PoseStamped, f"{ns}/goal_pose", lambda m, i=i: self.on_goal(i, m), 10)
@@ -82,6 +83,11 @@ class IrsimFleet:
         if not (math.isfinite(p.x) and math.isfinite(p.y)):
             self.node.get_logger().warning(f"base {self.ns[i]}: initial pose with non-finite values dropped")
             return
+        st = stamp_s(msg.header.stamp)
+        if st <= self.goal_stamps.get(i, -math.inf):  # stale: sent before the goal being followed (base_sim)
+            self.node.get_logger().warning(f"base {self.ns[i]}: initial pose stamped {st:g}, before the goal "
+                                           "being followed, ignored", throttle_duration_sec=5.0)
+            return
         yaw = 2 * math.atan2(q.z, q.w) if math.isfinite(q.z) and math.isfinite(q.w) else 0.0
         self.world.place(i, p.x, p.y, yaw)
         self.publish_odom(i, self.world.t)
@@ -100,6 +106,8 @@ class IrsimFleet:
         q = msg.pose.orientation
         yaw = 2 * math.atan2(q.z, q.w) if math.isfinite(q.z) and math.isfinite(q.w) else 0.0
         self.world.set_goal(i, p.x, p.y, yaw)
+        st = stamp_s(msg.header.stamp)
+        self.goal_stamps[i] = max(self.goal_stamps.get(i, -math.inf), st if st > 0 else t)
         self.reported[i] = False
         self.goals[i] += 1
         node.goals += 1
