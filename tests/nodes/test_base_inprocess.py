@@ -183,3 +183,36 @@ def test_bad_odometry_far_goal_and_a_silent_base(ros):
     assert st["data"]["reason"] == "no odometry" and st["time"] >= 30.0
     assert not any(e["event"] == "stalled" and e["data"]["robot"] == 0 for e in ev)  # robot 0 is fine
     assert b0.rejected == 2 and r0.sent >= 3 and len(visits) >= 3  # robot 0 kept going
+
+
+def test_a_stale_initial_pose_does_not_stop_the_goal_being_followed(ros):
+    """An initial pose sent before a goal can be delivered after it (two topics, no order between them;
+    under load a base took robot 0's first goal, then its initial pose, and stood still for good):
+    base_sim ignores an initial pose stamped before the goal it follows."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    inst = square_instance()
+    base = ros.add(BaseSimNode(context=ros.context, node_name="base_0", parameter_overrides=[
+        P("robot_id", 0), P("max_speed", SPEED)]))
+    pub_i = ros.publisher(topics.INSTANCE, latched_qos())
+    init = ros.driver.create_publisher(PoseWithCovarianceStamped, "/robot_0/initialpose", 10)
+    goal = ros.driver.create_publisher(PoseStamped, "/robot_0/goal_pose", 10)
+    ros.spin(0.3)
+    pub_i.publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
+    assert ros.spin_until(lambda: base.inst is not None, timeout=20)
+    pose = PoseWithCovarianceStamped()  # at vertex a, stamped 0 as the robot node stamps plan 0's start
+    pose.header.frame_id = "map"
+    pose.pose.pose.orientation.w = 1.0
+    init.publish(pose)
+    assert ros.spin_until(lambda: base.placed, timeout=10)
+    g = PoseStamped()
+    g.header.frame_id = "map"
+    g.header.stamp.nanosec = 1  # the robot's departure at t=0 (stamp 0 would mean "now")
+    g.pose.position.x = 20.0  # vertex b
+    goal.publish(g)
+    assert ros.spin_until(lambda: base.goals == 1, timeout=10)
+    init.publish(pose)  # the stale copy, after the goal
+    ros.spin(0.3)
+    ros.run_clock(30.0, dt=1.0)
+    assert base.trav is None and np.allclose(base.pos, [20.0, 0.0]), base.pos  # it went on to b
+    assert base.rest_since == pytest.approx(20.0)  # in the 20 s the edge takes, from the goal's stamp
