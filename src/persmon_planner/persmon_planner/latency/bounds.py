@@ -25,6 +25,10 @@ a departure d_i < t and the next arrival a_{i+1} > t + r(v), so a_{i+1} - d_i > 
   vertices of a conflict clique are visited in their windows by pairwise different robots.  The
   centred windows are the choice that makes the pair condition symmetric; any fixed shifts would
   do.  Computed exactly with networkx's max_weight_clique.
+* ``single-robot-search``: when the bounds above are 1, the exact one-robot decision of
+  :mod:`.single` on the real lengths (no grid; proof there: holds never help one robot, so its
+  plans are vertex sequences, and an exhausted search from all ages 0 refutes them all); its
+  "infeasible" gives 2.  Its "feasible" means 1 is the optimum, so nothing else is run.
 * ``model-check``: the model checker of :mod:`.modelcheck` answering "no" for R robots on the
   lower grid (below), a relaxation, so R + 1 robots are needed by any plan.
 * ``horizon-lp`` / ``horizon-ilp``: the LP relaxation, or the integer program itself, of
@@ -174,11 +178,21 @@ def lower_bound_report(inst: Instance, *, time_limit: float | None = 10.0, horiz
         return None if time_limit is None else max(0.05, frac * (time_limit - (time.perf_counter() - t0)))
 
     cheap = max(bounds.values())
-    mc = model_check_bound(inst, cheap, time_limit=left(0.5 if horizon else 1.0), unit=unit)
-    bounds["model-check"] = mc["lower_bound"]
-    detail["model-check"] = {"q": mc["q"], "status": mc["status"]}
+    one_robot = False
+    if cheap <= 1:
+        from .single import single_robot
+
+        one = single_robot(inst, time_limit=left(0.5), unit=unit)
+        bounds["single-robot-search"] = 2 if one.status == "infeasible" else 1
+        detail["single-robot-search"] = {"status": one.status, "states": one.states}
+        one_robot = one.status == "feasible"
+        cheap = max(bounds.values())
+    if not one_robot:  # with a one-robot plan no bound can exceed 1
+        mc = model_check_bound(inst, cheap, time_limit=left(0.5 if horizon else 1.0), unit=unit)
+        bounds["model-check"] = mc["lower_bound"]
+        detail["model-check"] = {"q": mc["q"], "status": mc["status"]}
     q, T = horizon_grid_params(D, r, unit=unit)
-    if horizon and T >= 2 * float(r[np.isfinite(r)].max()) / q:
+    if horizon and not one_robot and T >= 2 * float(r[np.isfinite(r)].max()) / q:
         hz = horizon_bound(D, r, integer=False, unit=unit, q=q, T=T, time_limit=left(0.5))
         bounds["horizon-lp"] = hz["lower_bound"]
         detail["horizon"] = {"q": q, "T": T, "lp_value": hz["value"]}

@@ -9,7 +9,8 @@ import json
 def add_parser(subparsers, add_instance_args, load) -> argparse.ArgumentParser:
     p = subparsers.add_parser("bound", help="lower bound on the robots of ANY plan meeting every r(v)",
                               description="Prints {lower_bound, method, bounds, ...}: the largest of the "
-                                          "bounds of persmon_planner.latency.bounds (share, pair, clique, model "
+                                          "bounds of persmon_planner.latency.bounds (share, pair, clique, exact "
+                                          "one-robot search on the real lengths, model "
                                           "check on a relaxed grid; --horizon: horizon LP and ILP), each valid "
                                           "for every plan, shared vertices and waiting allowed.")
     add_instance_args(p)

@@ -20,9 +20,13 @@ exhausted search is a proof.
 
 The start is orienteering-greedy with its shared-vertex step, and the cheap bounds of
 :mod:`.bounds` (share, pair, clique) start the lower side, so the result is never worse than the
-heuristic.  When ``time_limit`` stops the search, the best plan and the best proven lower bound
-are returned (``complete`` False).  Every plan goes through the exact evaluator of
-``plan_latency`` like any other.
+heuristic.  When that leaves "one robot?" open (bound 1, heuristic > 1), the single-robot search
+of :mod:`.single` decides it on the real lengths, no grid (half the remaining time): a lasso is a
+one-robot plan, an exhausted search raises the bound to 2 (``single-robot-search``).  This is
+what closes the grid gap on the 3.6.1 instances, whose large r / dmin make the grids disagree.
+When ``time_limit`` stops the search, the best plan and the best proven lower bound are returned
+(``complete`` False).  Every plan goes through the exact evaluator of ``plan_latency`` like any
+other.
 
 **Integer-programming engines** (``backend="highs"``: HiGHS via ``scipy.optimize.milp``;
 ``"cp-sat"``: OR-Tools, only if installed) solve the same question on the time-expanded graph of
@@ -45,6 +49,7 @@ import numpy as np
 from ..instance.model import Instance
 from .bounds import conflict_clique, exact_unit, horizon_bound, pair_bound
 from .modelcheck import check as mc_check
+from .single import single_robot
 from .timegrid import Grid, make_grid, periodic_model, periodic_walks, solve
 from .walks import TimedWalk, latency
 
@@ -124,6 +129,14 @@ def exact_walks(inst: Instance, *, time_limit: float | None = 60.0, backend: str
         best = plan_latency(inst, "orienteering-greedy").walks
     ub = len(best) if best is not None else int(np.isfinite(r).sum())
     info: dict[str, Any] = {"unit": unit, "backend": backend}
+    if lb <= 1 < ub:  # one robot, decided on the real lengths (no grid)
+        tl1 = left()
+        one = single_robot(inst, time_limit=None if tl1 is None else max(0.05, 0.5 * tl1), unit=unit)
+        info["single_robot"] = {"status": one.status, "states": one.states, "runtime_s": round(one.runtime_s, 4)}
+        if one.status == "feasible" and one.walk is not None and feasible(inst, [one.walk]):
+            best, ub = [one.walk], 1
+        elif one.status == "infeasible":
+            lb, lb_method = 2, "single-robot-search"
     if backend == "model-check":
         up, lo = model_check_grids(D, r, unit, cap=cap or MC_CAP)
         same = up is lo

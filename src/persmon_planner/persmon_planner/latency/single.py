@@ -1,0 +1,178 @@
+"""Can ONE robot meet every r(v)?  An exact decision on the instance's real lengths (no grid).
+
+The integer grids of :mod:`.modelcheck` decide the question exactly only when max r / unit is
+small; on the 3.6.1 instances (r up to 2000, arcs of 5-80) the rounded-up grid loses plans and
+the rounded-down one cannot refute them.  For a single robot the timing has no freedom worth a
+grid, and this search works on the lengths themselves.
+
+**Facts** (m >= 2 constrained vertices; with m <= 1 a robot standing still is a plan).
+
+1. *Waiting never helps one robot.*  Take any plan (one periodic timed walk, Definition 3.2.1)
+   and drop every hold: the robot follows the same vertex sequence back to back.  The gap between
+   two consecutive visits of v becomes the travel time between them, which is at most the
+   original departure-to-arrival time (that included the same arcs plus the holds in between),
+   so no latency grows.  The same holds for turning back inside an edge (it only adds time).
+2. *Only shortest edges are needed.*  An edge u -> v longer than d(u, v) is replaced by a
+   shortest path: every later visit comes earlier by the same amount, and the path adds visits.
+   So the moves are the instance's edges with L(u, v) = d(u, v), i.e. plans are vertex sequences
+   along them (TimedWalk then expands each move to a shortest path of the same length; a tie may
+   pass extra vertices, which only shortens gaps).
+3. *Ages.*  State = (vertex u, ages a(w) = time since the last visit of each constrained w).  A
+   move along (u, x) of length l is allowed iff a(w) + l <= r(w) for every w (for w = x that is
+   the gap ending at the arrival; for the others the gap still open), then a(x) = 0.  A plan
+   exists iff some infinite run exists: an infinite run keeps every age <= r, so it visits every
+   w infinitely often with gaps <= r(w); conversely a periodic plan is an infinite run.
+4. *One start suffices.*  Every plan visits the most constrained vertex c; shift time so the
+   robot arrives at c at time 0.  Its true ages there are >= 0, and ages are monotone (from
+   componentwise smaller ages the same moves are allowed and keep them smaller), so the run from
+   (c, all ages 0) along the same moves is infinite too.  No infinite run from it refutes every
+   one-robot plan.
+5. *Lassos are plans.*  If the search reaches (u, a') with a' <= a for a state (u, a) on its
+   current path, the stretch between them can be repeated forever (monotonicity).  Every
+   constrained w is visited in that stretch (else a'(w) = a(w) + its length > a(w)), so after one
+   repetition the ages depend only on the stretch: the stretch as a closed walk, no holds, is a
+   feasible periodic plan.  Its latency is still checked by the exact evaluator.
+6. *Dead states.*  A state whose successors are all dead (popped, or dominated by a popped state
+   at the same vertex: componentwise no smaller ages) has no infinite run, by induction on the pop
+   order; the same holds for every state at its vertex with ages at least as large.  Lookahead
+   prunes are necessary conditions (and the pair bound of :mod:`.bounds`, checked first): every
+   w needs a(w) + d(u, w) <= r(w), and for every pair the next visits of w1, w2 in one of the two
+   orders fit their slacks.
+7. *Finite.*  Every age is a sum of arc lengths of a walk of at most r / (shortest arc) arcs, so
+   there are finitely many states, and any infinite path repeats a state: the search ends.
+
+Arithmetic: with an exact unit (:func:`~.bounds.exact_unit`, e.g. integer data, and max r below
+1e12 units) ages are integers in that unit, so the answer is exact.  Otherwise floats, with the
+constraints relaxed by the evaluator's tolerance (1e-9 relative, as ``exact.feasible``): an
+"infeasible" then also excludes plans within that tolerance, and a "feasible" plan passes the
+same check.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..instance.model import Instance
+from .walks import TimedWalk
+
+TOL = 1e-9
+
+
+@dataclass
+class SingleResult:
+    status: str  # feasible, infeasible, unknown (time or state limit)
+    walk: TimedWalk | None
+    states: int
+    runtime_s: float
+
+
+class _Buffer:
+    """A growing stack of age vectors with a vectorised 'some row <= x' test."""
+
+    def __init__(self, m: int, dtype) -> None:
+        self.a = np.empty((8, m), dtype=dtype)
+        self.k = 0
+
+    def add(self, x: np.ndarray) -> None:
+        if self.k == len(self.a):
+            self.a = np.concatenate([self.a, np.empty_like(self.a)])
+        self.a[self.k] = x
+        self.k += 1
+
+    def any_below(self, x: np.ndarray, eps) -> bool:
+        return self.k > 0 and bool(np.any(np.all(self.a[:self.k] <= x + eps, axis=1)))
+
+
+def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states: int = 2_000_000,
+                 unit: float | None = None) -> SingleResult:
+    """Decide whether one robot can keep L(W, v) <= r(v) for all v (module docstring: the proof)."""
+    from .bounds import exact_unit, pair_bound
+
+    t0 = time.perf_counter()
+    L, D, r = inst.length_matrix, inst.distance, inst.r
+    n = inst.n
+    cons = [v for v in range(n) if np.isfinite(r[v])]
+    m = len(cons)
+    if m <= 1:
+        return SingleResult("feasible", TimedWalk([cons[0] if cons else 0]), 0, time.perf_counter() - t0)
+    if not np.isfinite(D[np.ix_(cons, cons)]).all() or pair_bound(D, r) > 1:  # the pair bound's proof
+        return SingleResult("infeasible", None, 0, time.perf_counter() - t0)
+    if unit is None:
+        unit = exact_unit(inst)
+    if unit is not None and float(r[cons].max()) / unit > 1e12:  # int64 ages would overflow: floats
+        unit = None
+    where = {v: k for k, v in enumerate(cons)}
+    if unit is not None:  # exact integer arithmetic in the unit
+        def conv(x):
+            return np.where(np.isfinite(x), np.round(np.where(np.isfinite(x), x, 0) / unit), -1).astype(np.int64)
+
+        Lq, Dq, rr = conv(L), conv(D), conv(r[cons])
+        eps = 0
+        slack_r = rr
+    else:
+        Lq, Dq, rr = np.where(np.isfinite(L), L, -1.0), D, r[cons].astype(float)
+        eps = TOL * max(1.0, float(rr.max()))
+        slack_r = rr + TOL * np.maximum(1.0, rr)
+    Dc = Dq[:, cons]  # Dc[u, k] = d(u, cons[k])
+    DD = Dq[np.ix_(cons, cons)]
+    arcs = [[(x, Lq[u, x]) for x in range(n)
+             if x != u and np.isfinite(L[u, x]) and L[u, x] <= D[u, x] * (1 + TOL) + TOL] for u in range(n)]
+
+    def successors(u: int, a: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        out = []
+        for x, length in arcs[u]:
+            b = a + length
+            if np.any(b > slack_r):
+                continue
+            k = where.get(x)
+            if k is not None:
+                b[k] = 0
+            s = slack_r - b
+            d = Dc[x]
+            if np.any(d > s):
+                continue
+            first = (d[:, None] <= s[:, None]) & (d[:, None] + DD <= s[None, :])  # w1 then w2
+            if not (first | first.T).all():
+                continue
+            out.append((x, b, float(np.min(s - d))))
+        out.sort(key=lambda t: -t[2])  # most slack left first: a lasso is found sooner
+        return [(x, b) for x, b, _ in out]
+
+    dtype = Lq.dtype
+    dead = [_Buffer(m, dtype) for _ in range(n)]
+    on_path: list[list[tuple[np.ndarray, int]]] = [[] for _ in range(n)]
+    c0 = cons[int(np.argmin(rr))]
+    a0 = np.zeros(m, dtype=dtype)
+    path: list[int] = [c0]
+    ages: list[np.ndarray] = [a0]
+    on_path[c0].append((a0, 0))
+    stack = [iter(successors(c0, a0))]
+    states = 1
+    while stack:
+        if states % 512 == 0 and time_limit is not None and time.perf_counter() - t0 > time_limit:
+            return SingleResult("unknown", None, states, time.perf_counter() - t0)
+        if states > max_states:
+            return SingleResult("unknown", None, states, time.perf_counter() - t0)
+        item = next(stack[-1], None)
+        if item is None:
+            u = path.pop()
+            a = ages.pop()
+            stack.pop()
+            on_path[u].pop()
+            dead[u].add(a)
+            continue
+        x, b = item
+        for c, depth in on_path[x]:
+            if np.all(b <= c + eps):
+                return SingleResult("feasible", TimedWalk(path[depth:]), states, time.perf_counter() - t0)
+        if dead[x].any_below(b, eps):
+            continue
+        states += 1
+        path.append(x)
+        ages.append(b)
+        on_path[x].append((b, len(path) - 1))
+        stack.append(iter(successors(x, b)))
+    return SingleResult("infeasible", None, states, time.perf_counter() - t0)
