@@ -314,7 +314,7 @@ def gap_study(ns_exact: list[int], ns_bound: list[int], per: int, exact_limit: f
             done += 1
             bar(done, total, f"gap n={n} instance {s}")
     cols = PLANNERS
-    out = ["| n | exact: mean robots (proven / instances, median s) | bound: mean (median s) | "
+    out = ["| n | exact: mean robots (proven / instances, median / max s) | bound: mean (median s) | "
            + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
     for n in ns:
         rs = [r for r in rows if r["n"] == n]
@@ -323,7 +323,8 @@ def gap_study(ns_exact: list[int], ns_bound: list[int], per: int, exact_limit: f
         if n in ns_exact:
             e = np.array([r["exact"] for r in rs], dtype=float)
             pv = [r for r in rs if r["proven"]]
-            ex = f"{e.mean():.1f} ({len(pv)}/{len(rs)}, {np.median([r['exact_s'] for r in rs]):.2f} s)"
+            es = [r["exact_s"] for r in rs]
+            ex = f"{e.mean():.1f} ({len(pv)}/{len(rs)}, {np.median(es):.2f} / {np.max(es):.2f} s)"
         cells = []
         for p in cols:
             v = np.array([r[p] for r in rs], dtype=float)
