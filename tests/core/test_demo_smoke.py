@@ -34,3 +34,30 @@ def test_demo_runs_end_to_end(tmp_path):
     assert summary["latency"]["violations"] == []
     rows = (out / "visits.csv").read_text().splitlines()
     assert rows[0] == "robot,vertex,arrive,depart,plan_id" and len(rows) > 50
+
+
+def test_demo_as_fast_as_possible_is_exact(tmp_path):
+    """``--speed max``: the lockstep clock (robots stepping on its jumps) on a 4-robot 40-vertex
+    instance: every latency equals the reference's, no robot is lost, nothing is re-planned."""
+    from persmon_planner.instance import save_instance
+    from persmon_planner.instance.generate import draw_latency_constraints, random_knn_instance
+
+    inst_path = tmp_path / "n40.json"
+    save_instance(draw_latency_constraints(random_knn_instance(40, seed=1), seed=1), inst_path)
+    out = tmp_path / "max"
+    exe = Path(sys.executable).parent / "persmon"
+    p = subprocess.run([str(exe), "demo", "--instance", str(inst_path), "--algorithm", "latency-walks",
+                        "--robots", "4", "--duration", "20000", "--speed", "max", "--window", "1000",
+                        "--out", str(out)], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stdout + p.stderr
+    clock = (out / "logs" / "persmon_clock.log").read_text()
+    assert "clock: lockstep, maxx" in clock and "reached stop_at=20000" in clock, clock[-500:]
+    summary = json.loads((out / "summary.json").read_text())
+    plan = summary["plans"][0]
+    doc = json.loads(inst_path.read_text())
+    truth = ref.latency(doc, ref.robots_from_plan(plan), ref.library_tie(load_instance(inst_path)))
+    obs = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
+    for vid, lat in truth.items():
+        assert obs[str(vid)] == pytest.approx(ref.as_float(lat), abs=1e-6), vid
+    events = [e["event"] for e in summary["status"]]
+    assert "robot_lost" not in events and "replan" not in events, events

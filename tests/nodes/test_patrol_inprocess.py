@@ -123,3 +123,30 @@ def test_robot_visits_are_exact_under_coarse_clock(ros, visit_batch):
     assert [str(g["vertex"]) for g in got] == [str(doc["vertices"][v]["id"]) for _, v, _, _ in run.visits]
     assert np.allclose([(g["arrive"], g["depart"]) for g in got], [(float(a), float(d)) for *_, a, d in run.visits])
     assert all(g["robot"] == 1 for g in got)
+
+
+def test_robot_stepping_on_the_clock_answers_a_jump_before_its_timer(ros, tmp_path):
+    """``step_on_clock``: a robot whose timer would fire only after 30 wall s publishes its visits up to a
+    /clock jump as soon as the jump arrives, and they are exactly the plan's visits up to then."""
+    inst = draw_latency_constraints(random_knn_instance(8, seed=3, size=40), seed=3)
+    path = tmp_path / "inst.json"
+    save_instance(inst, path)
+    planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[
+        P("instance", str(path)), P("algorithm", "tsp-spacing"), P("robots", 0)]))
+    assert planner.plan is not None and len(planner.plan.robots) >= 1
+    robot = ros.add(RobotNode(context=ros.context, node_name="robot_0", parameter_overrides=[
+        P("robot_id", 0), P("tick", 30.0), P("step_on_clock", True), P("visit_batch", 50)]))
+    monitor = ros.add(MonitorNode(context=ros.context, parameter_overrides=[P("loss_timeout", 1e9)]))
+    assert ros.spin_until(lambda: monitor.plan is not None and bool(robot.segments), timeout=20)
+    ros.spin(0.2)
+    t_jump = 500.0
+    t0 = __import__("time").monotonic()
+    ros.publish_clock(t_jump)
+    assert ros.spin_until(lambda: robot.t_done >= t_jump and len(monitor.tracker) == robot.sent > 0, timeout=10)
+    assert __import__("time").monotonic() - t0 < 10  # well before the 30 s timer
+    # every visit of the robot's schedule up to the jump went out (the walk semantics are tested above
+    # against the reference; here: nothing is held back for the timer)
+    b = robot.segments[-1][1].visits(0.0, t_jump)
+    assert sorted(monitor.tracker.arrive) == pytest.approx(sorted(b.arrive.tolist()), abs=1e-9)
+    longest_hold = max(planner.plan.robots[0].holds or [0])
+    assert len(b.arrive) > 5 and max(b.arrive) > t_jump - inst.distance.max() - longest_hold - 1e-9

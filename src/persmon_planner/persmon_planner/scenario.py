@@ -37,6 +37,9 @@ class NodeSpec:
         return out
 
 
+LOCKSTEP_TICK = 0.25  # wall s between a lockstep walk robot's timer steps (it also steps on each /clock jump)
+
+
 def patrol_nodes(
     *,
     robots: int,
@@ -111,7 +114,9 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
                   "stop_at": float(stop_at),
-                  "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0, **(monitor_params or {})}),
+                  "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
+                  # a lockstep clock at full speed waits for the monitor: files less often
+                  "write_period": 5.0 if pace == "lockstep" else 1.0, **(monitor_params or {})}),
         NodeSpec("persmon_planner", "world", "persmon-world", "persmon_world",
                  {"event_rate": float(event_rate), **(world_params or {})}),
     ]
@@ -123,6 +128,8 @@ def patrol_nodes(
             params.update(motion="base", initial_pose=True)
         elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)
             params["tick"] = float(robot_tick)
+            if pace == "lockstep":  # step when the clock jumps; the timer only retries and beats
+                params.update(step_on_clock=True, tick=max(float(robot_tick), LOCKSTEP_TICK))
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
         # (the robots' sensor), estimator, viz, recorder
         params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))

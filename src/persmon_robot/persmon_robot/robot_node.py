@@ -15,6 +15,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Token, Visit, Visits, topics
@@ -54,7 +55,10 @@ class RobotNode(Node):
     ``pose_period`` (ideal motion: wall s between ``/robot_<k>/pose`` messages, frame ``map``; 0 = none).
     ``outbox_limit``: messages kept while no reader of ``/persmon/visits`` is matched; ``visit_batch``: up to
     this many visits of one tick in one ``visits`` message (1: a ``visit`` message each);
-    ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz)."""
+    ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz).
+    ``step_on_clock``: also step on every /clock message that moves time (for a lockstep clock, which
+    publishes only when time moves: the robot answers a jump at once instead of at its next tick, so
+    ``tick`` can be long and an idle team costs the machine few wake-ups)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -99,8 +103,11 @@ class RobotNode(Node):
         self.visit_batch = max(1, int(self.declare_parameter("visit_batch", 1).value))
         self.outbox_limit = int(self.declare_parameter("outbox_limit", 100_000).value)
         self.had_reader = False
+        self.step_on_clock = bool(self.declare_parameter("step_on_clock", False).value)
+        # stepping on the clock, a robot reports each step's progress (a lockstep clock waits for it)
         self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
-                                          float(self.declare_parameter("lease", DEFAULT_LEASE).value))
+                                          float(self.declare_parameter("lease", DEFAULT_LEASE).value),
+                                          period=0.0 if self.step_on_clock else 0.05)
         self.visit_readers = max(1, int(self.declare_parameter("visit_readers", 1).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
@@ -124,6 +131,17 @@ class RobotNode(Node):
         self.last_pose = -float("inf")
         self.heading = 0.0
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.clock_seen = -float("inf")
+        if self.step_on_clock:
+            self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, 10)
+
+    def on_clock(self, msg: ClockMsg) -> None:
+        """``step_on_clock``: a step at the time the message carries (the node's own clock, set by rclpy's
+        time source from the same message, may not have seen it yet)."""
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        if t > self.clock_seen:
+            self.clock_seen = t
+            self.on_tick(t)
 
     def on_instance(self, msg: InstanceMsg) -> None:
         inst = instance_from_dict(msg.document)
@@ -334,8 +352,8 @@ class RobotNode(Node):
         at the first visit still waiting in the outbox."""
         self.progress.publish(t, sent=self.sent, complete=min(t, self.outbox[0][1]) if self.outbox else t)
 
-    def on_tick(self) -> None:
-        t = now_s(self)
+    def on_tick(self, at: float | None = None) -> None:
+        t = now_s(self) if at is None else max(at, now_s(self))
         self.flush()
         self.flush_reports()
         if self.fail_at and t >= self.fail_at:

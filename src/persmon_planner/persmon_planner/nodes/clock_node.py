@@ -8,6 +8,7 @@ making the nodes fall behind.  ``speed:=0`` (lockstep only) is "as fast as possi
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -82,6 +83,8 @@ class ClockNode(Node):
         self.done = False
         self.drain_since: float | None = None
         self.max_lag = 0.0
+        self.last_sent, self.last_sent_wall = -math.inf, -math.inf
+        self.keepalive = 0.5
         self.timer = self.create_timer(1.0 / self.rate, self.tick)
         if self.participants:
             self.discover()
@@ -138,7 +141,12 @@ class ClockNode(Node):
         live = [p.progress for p in self.reporters.values() if p.alive is not False and p.progress is not None]
         if live:
             self.max_lag = max(self.max_lag, self.t - min(live))
-        self.publish(self.t)
+        wall = time.monotonic()
+        # lockstep: time that stands still is re-sent only every `keepalive` wall s (late joiners), since
+        # every /clock message wakes every node of the team
+        if self.pace == "free" or self.t != self.last_sent or wall - self.last_sent_wall >= self.keepalive:
+            self.last_sent, self.last_sent_wall = self.t, wall
+            self.publish(self.t)
         if self.done and self.drained():
             self.get_logger().info(f"clock: reached stop_at={self.stop_at}; largest lag of a reporter "
                                    f"{self.max_lag:g} sim s")

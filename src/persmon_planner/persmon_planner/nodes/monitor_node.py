@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +57,10 @@ from .monitor_inputs import MonitorInputs
 class MonitorNode(MonitorInputs, Node):
     """Parameters: ``report_period`` (sim s), ``output_dir`` ('' = write nothing), ``warmup`` (sim s; earlier
     gaps are not in the maximum); ``event_rate`` (per sim s per unit psi, for f when no truth gives it),
-    ``decision_lag`` (sim s a report may take); loss detection (persmon_planner.liveness, nodes/liveness_ros):
+    ``decision_lag`` (sim s a report may take); ``write_period`` (wall s: the files in ``output_dir`` are
+    rewritten with a report at most this often, and always when the clock stops and at shutdown, so a
+    fast clock does not spend the monitor on rewriting visits.csv);
+    loss detection (persmon_planner.liveness, nodes/liveness_ros):
     ``lease``, ``stuck_timeout``, ``join_timeout`` (wall s), ``loss_timeout`` (sim s; 0 = from the plan),
     ``replan``, ``replan_window`` (wall s), ``expected_lag`` and ``replan_delay`` (sim s); ``history`` (sim s
     of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold)."""
@@ -66,6 +70,8 @@ class MonitorNode(MonitorInputs, Node):
         use_sim_time(self)
         self.report_period = float(self.declare_parameter("report_period", 10.0).value)
         self.output_dir = str(self.declare_parameter("output_dir", "").value)
+        self.write_period = float(self.declare_parameter("write_period", 1.0).value)
+        self.last_write = -math.inf
         self.warmup = float(self.declare_parameter("warmup", 0.0).value)
         self.event_rate = float(self.declare_parameter("event_rate", 1.0).value)
         self.decision_lag = float(self.declare_parameter("decision_lag", 5.0).value)
@@ -196,7 +202,7 @@ class MonitorNode(MonitorInputs, Node):
                 det = self.detections(now)
                 if det is not None:
                     publish_json(self, self.det_pub, det)
-                if self.output_dir:
+                if self.output_dir and time.monotonic() - self.last_write >= self.write_period:
                     self.write_outputs(now, rep)
 
     def summary(self, now: float, rep: LatencyReport | None = None) -> dict[str, Any]:
@@ -212,6 +218,7 @@ class MonitorNode(MonitorInputs, Node):
                 "input": guard(self).summary()}
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:
+        self.last_write = time.monotonic()
         out = Path(self.output_dir)
         out.mkdir(parents=True, exist_ok=True)
         (out / "summary.json").write_text(json.dumps(self.summary(now, rep), indent=1) + "\n")
