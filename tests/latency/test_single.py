@@ -6,6 +6,8 @@
 * the heuristics on real-valued 3.6.1 instances: whenever a heuristic finds a one-robot plan
   that the exact evaluator accepts, the search must say feasible; its own plans pass the
   evaluator;
+* the two-robot partition step against the oracle's partitioned optimum (best set partition of
+  one-robot walks): a plan exactly when that optimum is <= 2;
 * seed 8003 at n = 8 (the bench instance the grids could not decide): one robot, proven.
 """
 
@@ -15,13 +17,14 @@ import math
 
 import numpy as np
 from exhaustive_latency import feasible as oracle_feasible
+from exhaustive_latency import min_robots_partitioned
 from tiny_instances import instance_from_matrix, random_tiny
 
 from persmon_planner.instance.generate import draw_latency_constraints, random_knn_instance
 from persmon_planner.latency.bounds import exact_unit, lower_bound_report, pair_bound
 from persmon_planner.latency.exact import feasible
 from persmon_planner.latency.planners import plan_latency
-from persmon_planner.latency.single import single_robot
+from persmon_planner.latency.single import single_robot, two_robot_partition
 
 
 def _closure(L, r, directed):
@@ -101,3 +104,23 @@ def test_bound_uses_the_search_where_pair_bound_is_one():
         if seen >= 5:
             break
     assert seen >= 3
+
+
+def test_two_robot_partition_matches_partitioned_oracle():
+    rng = np.random.default_rng(21)
+    found = missing = 0
+    for k in range(60):
+        n = int(rng.integers(3, 6))
+        L, r = random_tiny(rng, n, r_range=(2, 9), p_free=0.2 if k % 4 == 0 else 0.0)
+        inst = instance_from_matrix(L, r)
+        if np.isfinite(r).sum() < 2:
+            continue
+        walks = two_robot_partition(inst, time_limit=None)
+        want = min_robots_partitioned(L, r) <= 2
+        assert (walks is not None) == want, (L, r)
+        if walks is not None:
+            assert len(walks) == 2 and feasible(inst, walks)
+            found += 1
+        else:
+            missing += 1
+    assert found >= 10 and missing >= 5, (found, missing)

@@ -24,6 +24,8 @@ heuristic.  When that leaves "one robot?" open (bound 1, heuristic > 1), the sin
 of :mod:`.single` decides it on the real lengths, no grid (half the remaining time): a lasso is a
 one-robot plan, an exhausted search raises the bound to 2 (``single-robot-search``).  This is
 what closes the grid gap on the 3.6.1 instances, whose large r / dmin make the grids disagree.
+When the bound is <= 2 and the heuristic needs more, two robots on the parts of a 2-partition,
+each part decided the same way, are tried next (a quarter of the remaining time; plans only).
 When ``time_limit`` stops the search, the best plan and the best proven lower bound are returned
 (``complete`` False).  Every plan goes through the exact evaluator of ``plan_latency`` like any
 other.
@@ -49,7 +51,7 @@ import numpy as np
 from ..instance.model import Instance
 from .bounds import conflict_clique, exact_unit, horizon_bound, pair_bound
 from .modelcheck import check as mc_check
-from .single import single_robot
+from .single import single_robot, two_robot_partition
 from .timegrid import Grid, make_grid, periodic_model, periodic_walks, solve
 from .walks import TimedWalk, latency
 
@@ -137,6 +139,12 @@ def exact_walks(inst: Instance, *, time_limit: float | None = 60.0, backend: str
             best, ub = [one.walk], 1
         elif one.status == "infeasible":
             lb, lb_method = 2, "single-robot-search"
+    if lb <= 2 < ub:  # two robots on the two parts of a partition, each decided as above
+        tl2 = left()
+        two = two_robot_partition(inst, time_limit=None if tl2 is None else max(0.05, 0.25 * tl2), unit=unit)
+        info["two_robot_partition"] = two is not None
+        if two is not None and feasible(inst, two):
+            best, ub = two, 2
     if backend == "model-check":
         up, lo = model_check_grids(D, r, unit, cap=cap or MC_CAP)
         same = up is lo

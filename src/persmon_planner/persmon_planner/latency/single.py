@@ -87,12 +87,17 @@ class _Buffer:
 
 
 def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states: int = 2_000_000,
-                 unit: float | None = None) -> SingleResult:
-    """Decide whether one robot can keep L(W, v) <= r(v) for all v (module docstring: the proof)."""
+                 unit: float | None = None, r: np.ndarray | None = None) -> SingleResult:
+    """Decide whether one robot can keep L(W, v) <= r(v) for all v (module docstring: the proof).
+
+    ``r``: constraints to use instead of ``inst.r`` (inf: unconstrained), e.g. one part of a
+    partition; ``unit`` must then divide them too (the instance's exact unit does).
+    """
     from .bounds import exact_unit, pair_bound
 
     t0 = time.perf_counter()
-    L, D, r = inst.length_matrix, inst.distance, inst.r
+    L, D = inst.length_matrix, inst.distance
+    r = inst.r if r is None else np.asarray(r, dtype=float)
     n = inst.n
     cons = [v for v in range(n) if np.isfinite(r[v])]
     m = len(cons)
@@ -101,7 +106,7 @@ def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states:
     if not np.isfinite(D[np.ix_(cons, cons)]).all() or pair_bound(D, r) > 1:  # the pair bound's proof
         return SingleResult("infeasible", None, 0, time.perf_counter() - t0)
     if unit is None:
-        unit = exact_unit(inst)
+        unit = exact_unit(inst) if r is inst.r else None
     if unit is not None and float(r[cons].max()) / unit > 1e12:  # int64 ages would overflow: floats
         unit = None
     where = {v: k for k, v in enumerate(cons)}
@@ -176,3 +181,60 @@ def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states:
         on_path[x].append((b, len(path) - 1))
         stack.append(iter(successors(x, b)))
     return SingleResult("infeasible", None, states, time.perf_counter() - t0)
+
+
+def two_robot_partition(inst: Instance, *, time_limit: float | None = 5.0,
+                        unit: float | None = None) -> list[TimedWalk] | None:
+    """Two robots, each alone on one part of a 2-partition of the constrained vertices, or None.
+
+    Every partition is tried (skipping parts that contain a pair of the pair bound or a part
+    proven infeasible), each part by :func:`single_robot` with the other part unconstrained (the
+    robot may still pass there).  The plan side only: waiting and sharing matter with two robots,
+    so failing here proves nothing.  The caller checks the plan with the exact evaluator.
+    """
+    from .bounds import exact_unit
+
+    t0 = time.perf_counter()
+    r = inst.r
+    cons = [v for v in range(inst.n) if np.isfinite(r[v])]
+    if len(cons) < 2:
+        return None
+    if unit is None:
+        unit = exact_unit(inst)
+    known: dict[frozenset, TimedWalk | None] = {}
+    D = inst.distance
+    # parts no robot can serve alone: the pairs of the pair bound, then parts the search refuted
+    bad: list[frozenset] = [frozenset((u, v)) for u in cons for v in cons
+                            if u < v and D[u, v] + D[v, u] > min(r[u], r[v]) + 1e-9]
+
+    def restricted(part: frozenset) -> np.ndarray:
+        return np.where(np.isin(np.arange(inst.n), list(part)), r, np.inf)
+
+    def solve(part: frozenset) -> TimedWalk | None:
+        if part in known:
+            return known[part]
+        rp = restricted(part)
+        left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+        if left is not None and left <= 0:
+            return None
+        res = single_robot(inst, r=rp, unit=unit, time_limit=None if left is None else min(left, 1.0))
+        if res.status == "infeasible":
+            bad.append(part)
+        known[part] = res.walk if res.status == "feasible" else None
+        return known[part]
+
+    head, rest = cons[0], cons[1:]
+    for mask in range(2 ** len(rest) - 1):  # the last mask would leave the second part empty
+        if time_limit is not None and time.perf_counter() - t0 > time_limit:
+            return None
+        a = frozenset([head] + [v for k, v in enumerate(rest) if mask >> k & 1])
+        b = frozenset(cons) - a
+        if any(x <= a or x <= b for x in bad):
+            continue
+        wa = solve(a)
+        if wa is None:
+            continue
+        wb = solve(b)
+        if wb is not None:
+            return [wa, wb]
+    return None
