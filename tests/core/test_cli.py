@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -177,3 +179,19 @@ def test_generate_stochastic_plan_markov_best_and_evaluate_chains(tmp_path, caps
         f[start] = ev["expected_reward"]
     assert f["best"] >= max(f["random"], f["orienteering-tours"]) - 1e-9, f
     assert f["best"] == pytest.approx(max(f["random"], f["orienteering-tours"])), f
+
+
+def test_demo_refuses_a_domain_id_fast_dds_cannot_open(tmp_path):
+    """ROS_DOMAIN_ID over 232 would make every node fail on its ports: refused before any node starts."""
+    from persmon_planner.demo_processes import check_domain_id
+
+    for ok in ("", "0", "42", "232"):
+        check_domain_id({"ROS_DOMAIN_ID": ok})
+    for bad in ("233", "237", "-1", "x1"):
+        with pytest.raises(ValueError, match="ROS_DOMAIN_ID"):
+            check_domain_id({"ROS_DOMAIN_ID": bad})
+    exe = Path(sys.executable).parent / "persmon"
+    p = subprocess.run([str(exe), "demo", "--out", str(tmp_path / "d")], capture_output=True, text=True,
+                       timeout=60, env={**os.environ, "ROS_DOMAIN_ID": "237"})
+    assert p.returncode != 0 and "ROS_DOMAIN_ID" in p.stderr and "0..232" in p.stderr, p.stderr[-400:]
+    assert not (tmp_path / "d" / "logs").exists()  # nothing was started

@@ -177,7 +177,9 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     from .demo import run_demo
+    from .demo_processes import check_domain_id
 
+    check_domain_id()
     return run_demo(args)
 
 

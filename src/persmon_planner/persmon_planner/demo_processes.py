@@ -28,6 +28,19 @@ def wait_caught_up(out: Path, stop_at: float, timeout: float) -> bool:
     return False
 
 
+MAX_DOMAIN_ID = 232  # Fast DDS: 7400 + 250 x domain + offsets must stay a valid UDP port
+
+
+def check_domain_id(env: dict[str, str] | None = None) -> None:
+    """``ROS_DOMAIN_ID`` (unset = 0) must be an integer in 0..232, else every node of the team fails to
+    open its ports; say so before anything starts (ValueError naming the variable)."""
+    raw = (os.environ if env is None else env).get("ROS_DOMAIN_ID", "").strip()
+    if not raw:
+        return
+    if not raw.isdigit() or int(raw) > MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID: expected an integer in 0..{MAX_DOMAIN_ID} (Fast DDS ports), got {raw[:20]!r}")
+
+
 def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
