@@ -73,3 +73,30 @@ def test_sigkill_to_the_demo_leaves_no_orphan(tmp_path):
     for q in left:  # do not leak them into the next test, but fail
         os.kill(q, signal.SIGKILL)
     assert left == set()
+
+
+def test_stop_order_monitor_first_recorder_last(tmp_path):
+    """``stop``: the monitor exits before any robot gets SIGINT (robots leaving under a running monitor
+    would be reported lost at the end of every run), the recorder only after all the others."""
+    from persmon_planner.demo_processes import _own_group, stop
+
+    log = tmp_path / "order.txt"
+    code = ("import signal, sys, time\n"
+            "def h(*a):\n"
+            f"    open({str(log)!r}, 'a').write(sys.argv[1] + ' %.6f\\n' % time.monotonic()); time.sleep(0.3)"
+            "; sys.exit(0)\n"
+            "signal.signal(signal.SIGINT, h)\n"
+            "print('up', flush=True)\n"
+            "while True: time.sleep(0.05)\n")
+    names = ["persmon_robot_0", "persmon_recorder", "persmon_monitor", "persmon_clock"]
+    procs = [(n, subprocess.Popen([sys.executable, "-c", code, n], stdout=subprocess.PIPE, preexec_fn=_own_group))
+             for n in names]
+    for _, p in procs:
+        assert p.stdout.readline().strip() == b"up"
+    stop(procs, grace=10)
+    got = [line.split() for line in log.read_text().splitlines()]
+    order = [n for n, _ in sorted(got, key=lambda x: float(x[1]))]
+    assert order[0] == "persmon_monitor" and order[-1] == "persmon_recorder" and len(order) == 4, got
+    t = {n: float(s) for n, s in got}
+    assert t["persmon_robot_0"] - t["persmon_monitor"] >= 0.25  # the monitor had exited (0.3 s handler)
+    assert all(p.poll() is not None for _, p in procs)

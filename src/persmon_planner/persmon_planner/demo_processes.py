@@ -110,11 +110,14 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 def stop(procs: list[tuple[str, subprocess.Popen]], grace: float = 10.0) -> None:
     """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``; the
-    recorder last, so it hears everything."""
-    last = [(n, p) for n, p in procs if n == "persmon_recorder"]
-    if last and len(last) < len(procs):
-        stop([(n, p) for n, p in procs if n != "persmon_recorder"], grace)
-        procs = last
+    monitor first (robots exiting under a running monitor would be reported lost: their liveliness
+    leases end), the recorder last, so it hears everything."""
+    for name, at_end in (("persmon_monitor", False), ("persmon_recorder", True)):
+        one = [(n, p) for n, p in procs if n == name]
+        if one and len(one) < len(procs):
+            rest = [(n, p) for n, p in procs if n != name]
+            stop(rest if at_end else one, grace)
+            procs = one if at_end else rest
     for _, p in procs:
         if p.poll() is None:
             _signal_group(p, signal.SIGINT)
