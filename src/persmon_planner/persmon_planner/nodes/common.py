@@ -119,7 +119,10 @@ def wrap_for(node: Node, topic: str, msg: Message) -> String:
 
 
 def publish_json(node: Node, pub, msg: Message) -> None:
-    """Publish ``msg`` on ``pub`` (signed when the node has a team key)."""
+    """Publish ``msg`` on ``pub`` (signed when the node has a team key).  Once the node's context is shut
+    down (SIGINT arrived while a callback ran) there is nobody to publish to: dropped, not raised."""
+    if not node.context.ok():
+        return
     pub.publish(guard(node).wrap(pub.topic_name, msg))
 
 
