@@ -50,6 +50,7 @@ from .common import (
     subscribe_json,
     use_sim_time,
 )
+from .domain_watch import DomainWatch
 from .liveness_ros import monitor_liveness
 from .monitor_inputs import MonitorInputs
 
@@ -102,6 +103,7 @@ class MonitorNode(MonitorInputs, Node):
         self.early: list[Visit] = []
         self.last_report = 0.0
         self.visit_publishers = VisitPublishers(self, "monitor")
+        self.domain = DomainWatch(self)  # a second team on this ROS domain
         self.subs = [
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
@@ -187,6 +189,7 @@ class MonitorNode(MonitorInputs, Node):
     def on_tick(self) -> None:
         now = now_s(self)
         self.visit_publishers.check(len(self.plan.robots) if self.plan is not None else 0)
+        self.domain.check()
         self.live.tick(now)
         if self.end.due(now):
             self.last_report = -math.inf  # the final report goes out now
@@ -215,7 +218,7 @@ class MonitorNode(MonitorInputs, Node):
                 "plan": self.plan.to_dict() if self.plan else None, "detections": det.data if det else None,
                 "status": self.status_log, "attacks": self.attack_results, "distributed": self.view.stats,
                 "recovery": rec, "liveness": self.live.summary(now), "plans": self.plans,
-                "input": guard(self).summary()}
+                "input": guard(self).summary(), "domain": self.domain.summary()}
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:
         self.last_write = time.monotonic()
