@@ -2,7 +2,8 @@
 
 * the exhaustive oracle (``exhaustive_latency.feasible`` with one robot: positions inside edges,
   waiting allowed, integer time) on tiny integer instances, both answers, in exact-unit
-  arithmetic and, scaled by sqrt(2) so no unit exists, in float arithmetic;
+  arithmetic and, scaled by sqrt(2) so no unit exists, in float arithmetic; and the bare search
+  on all constraints (without the pair-bound shortcut and the subsets of fact 8);
 * the heuristics on real-valued 3.6.1 instances: whenever a heuristic finds a one-robot plan
   that the exact evaluator accepts, the search must say feasible; its own plans pass the
   evaluator;
@@ -24,7 +25,7 @@ from persmon_planner.instance.generate import draw_latency_constraints, random_k
 from persmon_planner.latency.bounds import exact_unit, lower_bound_report, pair_bound
 from persmon_planner.latency.exact import feasible
 from persmon_planner.latency.planners import plan_latency
-from persmon_planner.latency.single import single_robot, two_robot_partition
+from persmon_planner.latency.single import _search, single_robot, two_robot_partition
 
 
 def _closure(L, r, directed):
@@ -50,6 +51,10 @@ def test_agrees_with_oracle_on_tiny_instances_exact_and_float():
             assert res.status == ("feasible" if want else "infeasible"), (L, r, scale, res)
             if want:
                 assert feasible(inst, [res.walk]), (L, r, res.walk)
+        if np.isfinite(r).sum() >= 2:  # the search alone on all constraints (no pair shortcut, no subsets)
+            inst = instance_from_matrix(L, r, directed=directed)
+            assert _search(inst, inst.r, exact_unit(inst), None, 10**7).status == (
+                "feasible" if want else "infeasible"), (L, r)
     assert min(answers.values()) >= 30 and searched >= 10, (answers, searched)  # both answers
 
 

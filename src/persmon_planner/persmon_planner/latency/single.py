@@ -41,6 +41,10 @@ grid, and this search works on the lengths themselves.
 7. *Finite.*  Every age is a sum of arc lengths of a walk of at most r / (shortest arc) arcs, so
    there are finitely many states, and any infinite path repeats a state: the search ends.
 
+8. *Fewer constraints are a relaxation.*  A plan for r is a plan for r with some vertices made
+   unconstrained, so "infeasible" on any subset of the constrained vertices refutes the whole;
+   the search first tries the few tightest ones, whose state space is far smaller.
+
 Arithmetic: with an exact unit (:func:`~.bounds.exact_unit`, e.g. integer data, and max r below
 1e12 units) ages are integers in that unit, so the answer is exact.  Otherwise floats, with the
 constraints relaxed by the evaluator's tolerance (1e-9 relative, as ``exact.feasible``): an
@@ -56,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..instance.model import Instance
-from .walks import TimedWalk
+from .walks import TimedWalk, latency
 
 TOL = 1e-9
 
@@ -91,15 +95,17 @@ def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states:
     """Decide whether one robot can keep L(W, v) <= r(v) for all v (module docstring: the proof).
 
     ``r``: constraints to use instead of ``inst.r`` (inf: unconstrained), e.g. one part of a
-    partition; ``unit`` must then divide them too (the instance's exact unit does).
+    partition; ``unit`` must then divide them too (the instance's exact unit does).  The search
+    runs on the k tightest constraints for k = 3, 4, ..., m (fact 8), a quarter of the remaining
+    time each until the last; the first "infeasible" is the answer, a plan for k that meets all m
+    constraints (exact evaluator) ends it too, and after an "unknown" it goes straight to all m.
     """
     from .bounds import exact_unit, pair_bound
 
     t0 = time.perf_counter()
-    L, D = inst.length_matrix, inst.distance
+    D = inst.distance
     r = inst.r if r is None else np.asarray(r, dtype=float)
-    n = inst.n
-    cons = [v for v in range(n) if np.isfinite(r[v])]
+    cons = [v for v in range(inst.n) if np.isfinite(r[v])]
     m = len(cons)
     if m <= 1:
         return SingleResult("feasible", TimedWalk([cons[0] if cons else 0]), 0, time.perf_counter() - t0)
@@ -109,6 +115,34 @@ def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states:
         unit = exact_unit(inst) if r is inst.r else None
     if unit is not None and float(r[cons].max()) / unit > 1e12:  # int64 ages would overflow: floats
         unit = None
+    tight = sorted(cons, key=lambda v: r[v])
+    states = 0
+    k = min(3, m)
+    while True:
+        left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+        if left is not None and left <= 0:
+            return SingleResult("unknown", None, states, time.perf_counter() - t0)
+        rk = np.where(np.isin(np.arange(inst.n), tight[:k]), r, np.inf)
+        res = _search(inst, rk, unit, None if left is None else (left if k == m else 0.25 * left),
+                      max_states - states)
+        states += res.states
+        if res.status == "infeasible" or k == m:
+            return SingleResult(res.status, res.walk, states, time.perf_counter() - t0)
+        if res.walk is not None:  # the plan for the k tightest may already serve them all
+            lat = latency(inst, [res.walk])
+            if bool(np.all(lat[cons] <= r[cons] + TOL * np.maximum(1.0, r[cons]))):
+                return SingleResult("feasible", res.walk, states, time.perf_counter() - t0)
+        k = m if res.status == "unknown" else k + 1
+
+
+def _search(inst: Instance, r: np.ndarray, unit: float | None, time_limit: float | None,
+            max_states: int) -> SingleResult:
+    """The search of facts 3-7 for the constraints ``r`` (at least 2 of them, pair bound 1)."""
+    t0 = time.perf_counter()
+    L, D = inst.length_matrix, inst.distance
+    n = inst.n
+    cons = [v for v in range(n) if np.isfinite(r[v])]
+    m = len(cons)
     where = {v: k for k, v in enumerate(cons)}
     if unit is not None:  # exact integer arithmetic in the unit
         def conv(x):
