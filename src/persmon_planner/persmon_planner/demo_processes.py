@@ -28,6 +28,19 @@ def wait_caught_up(out: Path, stop_at: float, timeout: float) -> bool:
     return False
 
 
+MAX_DOMAIN_ID = 232  # Fast DDS: 7400 + 250 x domain + offsets must stay a valid UDP port
+
+
+def check_domain_id(env: dict[str, str] | None = None) -> None:
+    """``ROS_DOMAIN_ID`` (unset = 0) must be an integer in 0..232, else every node of the team fails to
+    open its ports; say so before anything starts (ValueError naming the variable)."""
+    raw = (os.environ if env is None else env).get("ROS_DOMAIN_ID", "").strip()
+    if not raw:
+        return
+    if not raw.isdigit() or int(raw) > MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID: expected an integer in 0..{MAX_DOMAIN_ID} (Fast DDS ports), got {raw[:20]!r}")
+
+
 def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -99,11 +112,14 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 def stop(procs: list[tuple[str, subprocess.Popen]], grace: float = 10.0) -> None:
     """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``; the
-    recorder last, so it hears everything."""
-    last = [(n, p) for n, p in procs if n == "persmon_recorder"]
-    if last and len(last) < len(procs):
-        stop([(n, p) for n, p in procs if n != "persmon_recorder"], grace)
-        procs = last
+    monitor first (robots exiting under a running monitor would be reported lost: their liveliness
+    leases end), the recorder last, so it hears everything."""
+    for name, at_end in (("persmon_monitor", False), ("persmon_recorder", True)):
+        one = [(n, p) for n, p in procs if n == name]
+        if one and len(one) < len(procs):
+            rest = [(n, p) for n, p in procs if n != name]
+            stop(rest if at_end else one, grace)
+            procs = one if at_end else rest
     for _, p in procs:
         if p.poll() is None:
             _signal_group(p, signal.SIGINT)
