@@ -150,3 +150,24 @@ def test_robot_stepping_on_the_clock_answers_a_jump_before_its_timer(ros, tmp_pa
     assert sorted(monitor.tracker.arrive) == pytest.approx(sorted(b.arrive.tolist()), abs=1e-9)
     longest_hold = max(planner.plan.robots[0].holds or [0])
     assert len(b.arrive) > 5 and max(b.arrive) > t_jump - inst.distance.max() - longest_hold - 1e-9
+
+
+def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
+    """``patrol_nodes`` in lockstep: walk robots step on the clock (two /clock subscriptions each:
+    rclpy's time source and their own), so the clock waits for one more per robot; free-running
+    and Markov robots keep one."""
+    from persmon_planner.scenario import patrol_nodes
+
+    lock = patrol_nodes(robots=3, pace="lockstep", window=1000.0, viz=False)
+    robots = [s for s in lock if s.executable == "robot"]
+    assert all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25 for s in robots)
+    clock = next(s for s in lock if s.executable == "clock")
+    assert clock.parameters["wait_for"] == (len(lock) - 1) + len(robots)
+    free = patrol_nodes(robots=3, viz=False)
+    assert not any(s.parameters.get("step_on_clock") for s in free if s.executable == "robot")
+    assert next(s for s in free if s.executable == "clock").parameters["wait_for"] == len(free) - 1
+    markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)
+    assert not any(s.parameters.get("step_on_clock") for s in markov if s.executable == "robot")
+    assert next(s for s in markov if s.executable == "clock").parameters["wait_for"] == len(markov) - 1
+    monitor = next(s for s in lock if s.executable == "monitor")
+    assert monitor.parameters["write_period"] == 5.0

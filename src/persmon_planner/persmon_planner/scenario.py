@@ -91,6 +91,7 @@ def patrol_nodes(
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
     irsim = base and (base_params or {}).get("engine") == "irsim"  # one base_sim for all robots
+    step_on_clock = pace == "lockstep" and kind == "walks" and not base  # ideal walk robots on a lockstep clock
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
@@ -105,7 +106,9 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, world, every robot (and its base), estimator, viz and recorder listen to /clock
-                  "wait_for": robots * (2 if base and not irsim else 1) + (1 if irsim else 0) + 3 + len(extra),
+                  # (a robot stepping on the clock subscribes to /clock twice: rclpy's time source and its own)
+                  "wait_for": robots * ((2 if base and not irsim else 1) + int(step_on_clock)) + (1 if irsim else 0)
+                  + 3 + len(extra),
                   "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
@@ -128,7 +131,7 @@ def patrol_nodes(
             params.update(motion="base", initial_pose=True)
         elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)
             params["tick"] = float(robot_tick)
-            if pace == "lockstep":  # step when the clock jumps; the timer only retries and beats
+            if step_on_clock:  # step when the clock jumps; the timer only retries and beats
                 params.update(step_on_clock=True, tick=max(float(robot_tick), LOCKSTEP_TICK))
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
         # (the robots' sensor), estimator, viz, recorder
