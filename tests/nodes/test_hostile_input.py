@@ -195,7 +195,7 @@ def team(request):
 
 # ----------------------------------------------------------------------------- hostile documents
 _leaf = st.one_of(
-    st.none(), st.booleans(), st.integers(-2**70, 2**70), st.sampled_from([0, 1, -1, 2**63, 10**300]),
+    st.none(), st.booleans(), st.integers(-2**70, 2**70), st.sampled_from([0, 1, -1, 2**63, 10**300, 10**400]),
     st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e308, -0.0, 5e-324]),
     st.text(st.characters(blacklist_categories=("Cs",)), max_size=12),
     st.sampled_from(["ghost", "0", "1", 99, 12, "NaN", ""]),
@@ -316,3 +316,29 @@ def test_every_subscription_survives_any_document(team, who, topic):
         st_doc = Status(event="replan", time=1.0, data={"robots": robots, "start_time": 100.0}).to_dict()
         assert feed_and_check(node, topics.STATUS, json.dumps(st_doc)) == "accepted"
         assert sorted(r.robot for r in node.plan.robots) == robots
+
+
+def test_bad_numbers_inside_status_data_are_refused_by_the_handlers(team):
+    """``data`` of a status is free-form, so the world's ``attack`` announcement and the robot's
+    ``params`` estimates check their numbers themselves (persmon_msgs_json.number): values the
+    guard lets through (a string, a bool, a negative number, a zero scale) are refused naming the
+    field and change nothing; an integer too large for a float is refused by the guard already."""
+    from persmon_msgs_json import MessageError, number
+
+    ids = team.inst.ids
+    attack = {"vertex": ids[2], "when": ids[0], "start": 6.0, "L": 8, "phi": 1.0, "psi": 5.0, "rho": 5.0}
+    docs = [(team.world, Status(event="attack", time=5.0, data={**attack, key: bad}))
+            for key, bad in (("L", "8"), ("phi", True), ("rho", -1.0), ("start", 10**400))]
+    if team.robot.agent is not None:  # the robot reads estimates only when it runs chains (distributed)
+        docs += [(team.robot, Status(event="params", time=5.0, data={"psi": {str(ids[0]): -0.5}})),
+                 (team.robot, Status(event="params", time=5.0, data={"psi": {str(ids[0]): 0.2},
+                                                                     "duration_scale": {str(ids[1]): 0}}))]
+    for node, doc in docs:
+        assert feed_and_check(node, topics.STATUS, json.dumps(doc.to_dict())) == "refused", (node.get_name(), doc.data)
+    for bad, why in ((True, "expected a number"), ("1", "expected a number"), (float("nan"), "finite"),
+                     (10**400, "integer of"), (-1, ">= 0")):
+        with pytest.raises(MessageError, match=f"data.x: .*{why}"):
+            number(bad, "data.x", minimum=0.0)
+    with pytest.raises(MessageError, match="must be > 0"):
+        number(0, "data.s", minimum=0.0, positive=True)
+    assert number(3, "data.x", minimum=0.0) == 3.0

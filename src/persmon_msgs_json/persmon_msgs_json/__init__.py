@@ -23,11 +23,13 @@ from .schemas import (
                       Visits,
                       check_tree,
                       loads,
+                      number,
                       parse_any,
                       visit_list,
 )
 
 __all__ = ["DEFAULT_LIMITS", "MESSAGES", "SCHEMA_VERSION", "Detection", "DetectionReport", "Instance",
            "LatencyReport", "Limits", "Message", "MessageError", "Plan", "RobotChain", "RobotWalk", "Status", "Token",
-           "TruthEvent", "TruthEvents", "VertexLatency", "Visit", "Visits", "check_tree", "loads", "parse_any",
+           "TruthEvent", "TruthEvents", "VertexLatency", "Visit", "Visits", "check_tree", "loads", "number",
+           "parse_any",
            "visit_list"]

@@ -143,6 +143,17 @@ def _num(v: Any, path: str, *, minimum: float | None = None, allow_inf: bool = F
     return v
 
 
+def number(v: Any, path: str, *, minimum: float | None = None, positive: bool = False) -> float:
+    """A finite number from a received document (``minimum``; ``positive``: also > 0), else a MessageError
+    naming ``path``.  For nodes checking values inside free-form ``data`` (the schemas use it too): a
+    bool, a string, NaN, an infinity or an integer too large for a float is refused, never raised
+    as anything else."""
+    x = _num(v, path, minimum=minimum)
+    if positive and not x > 0:
+        raise MessageError(f"{path}: must be > 0, got {x!r}")
+    return x
+
+
 def _short(v: Any) -> str:
     """repr for an error message, cut short (a hostile value may be megabytes long)."""
     r = repr(v) if not isinstance(v, int) or v.bit_length() < 200 else f"an integer of {v.bit_length()} bits"

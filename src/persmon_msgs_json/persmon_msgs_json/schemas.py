@@ -34,6 +34,7 @@ from ._base import (  # noqa: F401 (re-exported: the message API lives here)
     _vid,
     check_tree,
     loads,
+    number,
 )
 from .sensing import DetectionReport, TruthEvent, TruthEvents  # noqa: F401
 

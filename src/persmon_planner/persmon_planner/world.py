@@ -127,15 +127,13 @@ class EventWorld:
 def parse_attack(data: dict[str, Any], inst: Instance) -> dict[str, Any]:
     """attack-when(j, i) started at ``start`` from an ``attack`` status: the announcement validated
     (MessageError naming the field), with positions ``j`` and ``i``."""
-    from persmon_msgs_json import MessageError
+    from persmon_msgs_json import MessageError, number
 
     for key in ("vertex", "when", "start", "L", "phi", "psi", "rho"):
         if key not in data:
             raise MessageError(f"data.{key}: missing in attack announcement")
-        v = data[key]
-        if key not in ("vertex", "when") and (isinstance(v, bool) or not isinstance(v, (int, float))
-                                              or not np.isfinite(v) or v < 0):
-            raise MessageError(f"data.{key}: expected a finite number >= 0, got {str(v)[:40]}")
+        if key not in ("vertex", "when"):
+            number(data[key], f"data.{key}", minimum=0.0)
     return {**data, "j": inst.idx(data["vertex"]), "i": inst.idx(data["when"]),
             "start": float(data["start"]), "L": float(data["L"])}
 

@@ -18,7 +18,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
-from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Token, Visit, Visits, topics
+from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Token, Visit, Visits, number, topics
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
@@ -29,14 +29,6 @@ from persmon_planner.plans import plan_to_chains, plan_to_walks
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
 from .pose import interpolate, next_visit, yaw_quaternion
 from .token_ring import check_payload
-
-
-def _param(val: Any, path: str, *, positive: bool) -> float:
-    """An estimate from a ``params`` status: a finite number >= 0 (> 0 with ``positive``)."""
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val) or val < 0 \
-            or (positive and val == 0):
-        raise MessageError(f"{path}: expected a finite number {'>' if positive else '>='} 0, got {str(val)[:40]}")
-    return float(val)
 
 
 class RobotNode(Node):
@@ -247,12 +239,12 @@ class RobotNode(Node):
             scale = np.ones(base.n) if self.duration_scale is None else self.duration_scale.copy()
             # a bad id or value raises before any state changes; subscribe_json logs and drops the message
             for vid, val in st.data["psi"].items():
-                psi[base.idx(vid)] = _param(val, f"data.psi.{vid}", positive=False)
+                psi[base.idx(vid)] = number(val, f"data.psi.{vid}", minimum=0.0)
             ds = st.data.get("duration_scale") or {}
             if not isinstance(ds, dict):
                 raise MessageError("data.duration_scale: expected an object")
             for vid, val in ds.items():
-                scale[base.idx(vid)] = _param(val, f"data.duration_scale.{vid}", positive=True)
+                scale[base.idx(vid)] = number(val, f"data.duration_scale.{vid}", minimum=0.0, positive=True)
             inst = with_duration_scales(with_arrivals(base, psi), scale)  # scales are relative to the plan's
             self.inst, self.duration_scale = inst, scale
             self.agent.inst = self.inst
