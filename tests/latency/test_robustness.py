@@ -187,3 +187,26 @@ def test_risk_plan_holds_under_a_fresh_monte_carlo():
     assert again["max_violation_probability"] <= 0.08  # a fresh seed: the selection's optimism is small
     nominal = evaluate_robustness(inst, plan_latency(inst, "orienteering-greedy").walks, noise, runs=500, seed=99)
     assert rp.inflation == 0 or nominal["max_violation_probability"] > 0.05
+
+
+def test_robust_replan_for_a_smaller_team_keeps_the_noise_model():
+    """replan_latency_robust: with a team big enough it meets the risk (checked by a fresh Monte Carlo)
+    and does at least as well as the plain re-plan; with a team too small it returns the least
+    violating of the inflations it tried (and says the risk is not met)."""
+    from persmon_planner.latency.robustness import replan_latency_robust
+
+    inst = _instance(10, seed=7)
+    noise = NoiseModel(0.2)
+    k = plan_latency_robust(inst, "orienteering-greedy", noise, 0.05, runs=300, mc_seed=0).robots + 1
+    rp = replan_latency_robust(inst, ("orienteering-greedy", "latency-walks"), noise, 0.05, robots=k, runs=300,
+                               mc_seed=0)
+    assert len(rp.walks) <= k and rp.robustness["max_violation_probability"] <= 0.05
+    fresh = evaluate_robustness(inst, rp.walks, noise, runs=1500, seed=99)["max_violation_probability"]
+    plain = plan_latency(inst, "latency-walks", robots=k, check=False).walks
+    plain_p = evaluate_robustness(inst, plain, noise, runs=1500, seed=99)["max_violation_probability"]
+    assert fresh <= 0.08 and plain_p > 0.05, (fresh, plain_p, rp.inflation)  # Algorithm 3 alone: not robust
+    small = replan_latency_robust(inst, "latency-walks", noise, 0.05, robots=1, runs=100, mc_seed=0,
+                                  inflations=(0.0, 0.1, 0.3))
+    mvs = [t["max_violation_probability"] for t in small.tried if "max_violation_probability" in t]
+    assert small.robustness["max_violation_probability"] == min(mvs) > 0.05
+    assert small.inflation == (0.0, 0.1, 0.3)[mvs.index(min(mvs))]

@@ -77,3 +77,36 @@ def test_replan_falls_back_to_the_plan_when_views_do_not_partition(ros, tmp_path
     assert sorted(v for p in new.values() for v in p.vertices) == list(range(planner.inst.n))
     for r in (0, 1):
         assert set(team[r].vertices) <= set(new[r].vertices)
+
+
+def test_walk_replan_with_risk_keeps_the_noise_model_and_its_lead(ros, tmp_path):
+    """A walks planner with ``risk``: the re-plan after a loss is made under the noise model (its info
+    says the violation probability, checked here by a fresh Monte Carlo), and a re-plan that ends after
+    the time it was asked to start at is moved later by the lead the request gave."""
+    from persmon_planner.instance.generate import draw_latency_constraints, random_knn_instance
+    from persmon_planner.latency.robustness import NoiseModel, evaluate_robustness
+    from persmon_planner.plans import plan_to_walks
+
+    inst = draw_latency_constraints(random_knn_instance(10, seed=7, size=30), seed=7)
+    path = tmp_path / "n10.json"
+    save_instance(inst, path)
+    planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[
+        P("instance", str(path)), P("algorithm", "orienteering-greedy"), P("risk", 0.05), P("speed_cv", 0.2),
+        P("risk_runs", 500)]))
+    assert planner.plan is not None and planner.plan.info["risk"] == 0.05
+    team = sorted(r.robot for r in planner.plan.robots)
+    plans = ros.listen(topics.PLAN, latched_qos())
+    status = ros.publisher(topics.STATUS, stream_qos())
+    assert ros.spin_until(lambda: status.get_subscription_count() > 0 and plans)
+    ros.publish_clock(500.0)  # the planner's time is already past the requested start
+    assert ros.spin_until(lambda: planner.get_clock().now().nanoseconds >= 500e9)
+    keep = team[:-1] + [team[-1] + 1]  # the last robot lost, a fresh one (another id) in its place
+    status.publish(wrap(Status(event="replan", time=100.0, data={"robots": keep, "start_time": 105.0})))
+    assert ros.spin_until(lambda: Plan.from_json(plans[-1]).plan_id == 1, timeout=60)
+    got = Plan.from_json(plans[-1])
+    assert sorted(r.robot for r in got.robots) == keep
+    assert got.start_time >= 505.0 - 1e-9  # 500 (its clock) + the 5 s lead, not 105
+    assert got.info["risk"] == 0.05 and got.info["risk_met"] is True, got.info
+    walks = list(plan_to_walks(planner.inst, got).values())
+    fresh = evaluate_robustness(planner.inst, walks, NoiseModel(0.2), runs=1500, seed=99)
+    assert fresh["max_violation_probability"] <= 0.08, fresh["max_violation_probability"]

@@ -347,7 +347,9 @@ def run_demo(args: argparse.Namespace) -> int:
         plan_path = (out / "plan.json").resolve()
         plan_path.write_text(walks_to_plan(inst, rp.walks, info={"algorithm": args.algorithm, "risk": args.risk,
                                                                   "inflation": rp.inflation}).to_json())
-        planner_params = {"plan_file": str(plan_path)}  # the planner node publishes this plan
+        # the planner node publishes this plan, and its re-plans after a loss keep the noise model
+        planner_params = {"plan_file": str(plan_path), "risk": float(args.risk), "speed_cv": noise.speed_cv,
+                          "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
         print(f"persmon demo: --risk {args.risk:g}: lengths inflated by {rp.inflation:g} for the plan, "
               f"{robots} robots ({rp.robots_nominal} for exact travel)", flush=True)
     else:

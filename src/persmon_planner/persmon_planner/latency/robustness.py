@@ -317,3 +317,50 @@ def plan_latency_robust(inst: Instance, algorithm: str, noise: NoiseModel, risk:
         if mv is not None and mv <= risk:
             return RobustPlan(walks, delta, len(walks), int(nominal), rb, tried)
     raise ValueError(f"risk: no plan with violation probability <= {risk} found (tried {tried})")
+
+
+def replan_latency_robust(inst: Instance, algorithms: tuple[str, ...] | str, noise: NoiseModel, risk: float, *,
+                          robots: int, seed: int | None = None, runs: int = 200, mc_seed: int | None = 0,
+                          horizon: float | None = None,
+                          inflations: tuple[float, ...] = INFLATIONS) -> RobustPlan:
+    """A re-plan for a fixed team (the robots left after a loss) that keeps the risk model.
+
+    For each of ``algorithms`` in turn, the inflations are scanned as in :func:`plan_latency_robust`:
+    each plan made on the inflated lengths for exactly ``robots`` robots (``check=False``: a smaller
+    team may not meet every r(v) even without noise), its slack turned into holds, and the first
+    whose Monte Carlo violation probability is <= ``risk`` at every vertex is returned.  Several
+    algorithms because none dominates: Algorithm 3 (``latency-walks``, the re-plan of the thesis)
+    spaces the robots evenly on one walk, which leaves no slack when the gaps are near r(v), while
+    a partitioning planner may meet the risk with the same team.  The team cannot grow, so when
+    nothing meets ``risk`` the plan with the smallest maximum violation probability is returned
+    (the first among equals), and its ``robustness`` says how far it is from ``risk``.  Raises
+    ValueError only when no algorithm gives a plan at all."""
+    from .planners import plan_latency
+
+    if not 0 <= risk < 1:
+        raise ValueError(f"risk: must be in [0, 1), got {risk}")
+    algorithms = (algorithms,) if isinstance(algorithms, str) else tuple(dict.fromkeys(algorithms))
+    tried: list[dict[str, Any]] = []
+    best: RobustPlan | None = None
+    best_p = 2.0
+    for alg in algorithms:
+        for delta in inflations:
+            try:
+                big = inflate_instance(inst, delta)
+                res = plan_latency(big, alg, robots=robots, seed=seed, check=False)
+            except (InstanceError, ValueError) as exc:
+                tried.append({"algorithm": alg, "inflation": delta, "error": str(exc)})
+                break
+            walks = slack_walks(inst, big, res.walks, delta)
+            rb = evaluate_robustness(inst, walks, noise, runs=runs, seed=mc_seed, horizon=horizon)
+            mv = rb["max_violation_probability"]
+            tried.append({"algorithm": alg, "inflation": delta, "robots": len(walks),
+                          "max_violation_probability": mv})
+            cand = RobustPlan(walks, delta, len(walks), robots, rb, tried)
+            if mv is not None and mv <= risk:
+                return cand
+            if (2.0 if mv is None else mv) < best_p:
+                best, best_p = cand, (2.0 if mv is None else mv)
+    if best is None:
+        raise ValueError(f"risk: no re-plan for {robots} robots (tried {tried})")
+    return best

@@ -25,8 +25,9 @@ class PlannerNode(Node):
     ``algorithm`` (markov: also ``regions``, connected regions with random walks, the start
     of the distributed algorithm), ``robots`` (0 = fewest meeting the constraints, walks only), ``objective``
     and ``seed`` (markov), ``graph_latency`` (r(v) for .graph maps); walks for noisy travel: ``risk`` (> 0:
-    the first plan keeps every vertex's violation probability under it, latency.robustness) with
-    ``speed_cv``, ``stop_rate``, ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
+    the first plan keeps every vertex's violation probability under it, latency.robustness, and re-plans
+    after a loss keep the model, see :meth:`replan_robust`) with ``speed_cv``, ``stop_rate``,
+    ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
     of ``persmon plan``) as the first plan instead of planning."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -163,7 +164,14 @@ class PlannerNode(Node):
         if self.plan is not None and sorted(r.robot for r in self.plan.robots) == sorted(ids):
             return  # nothing changed (e.g. a duplicate request)
         self.get_logger().info(f"re-planning for robots {sorted(ids)} from t={start:g} ({st.data.get('reason', '')})")
-        self.publish_plan(self.replan_for(sorted(ids), start))
+        plan = self.replan_for(sorted(ids), start)
+        # planning took simulated time (a Monte Carlo under a fast clock): keep the lead the request gave
+        late = now_s(self) + max(0.0, start - st.time) - start
+        if plan is not None and late > 0:
+            self.get_logger().warning(f"re-planning took {late:g} sim s past the lead asked for: the plan "
+                                      f"starts at t={start + late:g}, not {start:g}")
+            plan.start_time = start + late
+        self.publish_plan(plan)
 
     def replan_for(self, ids: list[int], start: float) -> Plan | None:
         """Walks: Algorithm 3 (``replan_algorithm``) with the remaining robots.  Markov: the lost
@@ -171,6 +179,8 @@ class PlannerNode(Node):
         fresh plan is made when a robot came back."""
         from ..plans import markov_to_plan, plan_to_chains, walks_to_plan
 
+        if self.kind != "markov" and self.risk > 0:
+            return self.replan_robust(ids, start)
         if self.kind != "markov":
             from ..latency.planners import plan_latency
 
@@ -209,6 +219,32 @@ class PlannerNode(Node):
         return markov_to_plan(self.inst, [kept[r] for r in ids], plan_id=self.plan_id, start_time=start,
                               robot_ids=ids, info={"algorithm": "reassign-4.7.2", "replan_for": ids})
 
+
+    def replan_robust(self, ids: list[int], start: float) -> Plan | None:
+        """Walks with ``risk`` > 0: the re-plan keeps the noise model (latency.robustness.replan_latency_robust:
+        ``algorithm``, then ``replan_algorithm``, on inflated lengths, ``risk_runs`` / 5 Monte Carlo runs per
+        plan tried);
+        when the smaller team cannot meet ``risk``, the plan with the smallest violation probability."""
+        from ..latency.robustness import NoiseModel, replan_latency_robust
+        from ..plans import walks_to_plan
+
+        try:
+            rp = replan_latency_robust(self.inst, (self.algorithm or "tsp-spacing", self.replan_algorithm),
+                                       NoiseModel(self.speed_cv, self.stop_rate, self.stop_mean), self.risk,
+                                       robots=len(ids), seed=self.seed, runs=max(50, self.risk_runs // 5))
+        except (InstanceError, ValueError) as exc:
+            self.get_logger().error(f"re-planning failed: {exc}")
+            return None
+        mv = rp.robustness["max_violation_probability"]
+        if mv is None or mv > self.risk:
+            self.get_logger().warning(f"re-plan for robots {ids}: violation probability {mv} above risk "
+                                      f"{self.risk:g} (the best of {len(rp.tried)} inflations)")
+        return walks_to_plan(self.inst, rp.walks, plan_id=self.plan_id, start_time=start, robot_ids=ids,
+                             info={"algorithm": rp.tried[-1]["algorithm"] if mv is not None and mv <= self.risk
+                                   else "best of " + ", ".join(dict.fromkeys(t["algorithm"] for t in rp.tried)),
+                                   "replan_for": ids, "risk": self.risk,
+                                   "inflation": rp.inflation, "max_violation_probability": mv,
+                                   "risk_met": mv is not None and mv <= self.risk})
 
     def note_agreed(self, data: dict[str, Any]) -> None:
         """Keep the newest agent entry ``{v, vertices, matrix}`` a robot's heartbeat reports for the current
