@@ -162,8 +162,10 @@ def test_attack_judge_against_the_visits():
 
     with pytest.raises(MessageError, match="data.rho: missing"):
         parse_attack({k: v for k, v in ann.items() if k != "rho"}, inst)
-    with pytest.raises(MessageError, match="data.L: expected a finite number"):
+    with pytest.raises(MessageError, match="data.L: must be >= 0"):
         parse_attack({**ann, "L": -1}, inst)
+    with pytest.raises(MessageError, match="data.psi: expected a finite number"):
+        parse_attack({**ann, "psi": float("nan")}, inst)
     judge = AttackJudge()
     judge.add(parse_attack(ann, inst))
     judge.add(parse_attack({**ann, "vertex": ids[3]}, inst))
