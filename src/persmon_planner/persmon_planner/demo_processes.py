@@ -111,15 +111,18 @@ def _signal_group(p: subprocess.Popen, sig: int) -> None:
 
 
 def stop(procs: list[tuple[str, subprocess.Popen]], grace: float = 10.0) -> None:
-    """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``; the
-    monitor first (robots exiting under a running monitor would be reported lost: their liveliness
-    leases end), the recorder last, so it hears everything."""
-    for name, at_end in (("persmon_monitor", False), ("persmon_recorder", True)):
-        one = [(n, p) for n, p in procs if n == name]
-        if one and len(one) < len(procs):
-            rest = [(n, p) for n, p in procs if n != name]
-            stop(rest if at_end else one, grace)
-            procs = one if at_end else rest
+    """Stop every node: the monitor first (robots exiting under a running monitor would be reported lost:
+    their liveliness leases end), then the rest, the recorder last, so it hears everything."""
+    first = [(n, p) for n, p in procs if n == "persmon_monitor"]
+    last = [(n, p) for n, p in procs if n == "persmon_recorder"]
+    rest = [(n, p) for n, p in procs if n not in ("persmon_monitor", "persmon_recorder")]
+    for group in (first, rest, last):
+        if group:
+            _stop_group(group, grace)
+
+
+def _stop_group(procs: list[tuple[str, subprocess.Popen]], grace: float) -> None:
+    """SIGINT to every node's process group, SIGKILL to the groups still there after ``grace``."""
     for _, p in procs:
         if p.poll() is None:
             _signal_group(p, signal.SIGINT)
