@@ -39,15 +39,11 @@ from nav_msgs.msg import Odometry
 from persmon_msgs_json import Status, Visit, topics
 from persmon_planner.nodes.common import now_s, publish_json, wrap_for
 
+from .pose import yaw_quaternion  # noqa: F401 (base_sim and the ir-sim fleet import it from here)
 from .schedule import ScheduleKeeper, Target, scheduled_position, vertex_positions
 
 if TYPE_CHECKING:
     from .robot_node import RobotNode
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation by ``yaw`` about z."""
-    return 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)
 
 
 def stamp_s(stamp) -> float:

@@ -26,6 +26,7 @@ from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscri
 from persmon_planner.nodes.liveness_ros import DEFAULT_LEASE, ProgressPublisher
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
+from .base_motion import stamp_s
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
 from .pose import interpolate, next_visit, yaw_quaternion
 from .token_ring import check_payload
@@ -130,7 +131,7 @@ class RobotNode(Node):
     def on_clock(self, msg: ClockMsg) -> None:
         """``step_on_clock``: a step at the time the message carries (the node's own clock, set by rclpy's
         time source from the same message, may not have seen it yet)."""
-        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        t = stamp_s(msg.clock)
         if t > self.clock_seen:
             self.clock_seen = t
             self.on_tick(t)
