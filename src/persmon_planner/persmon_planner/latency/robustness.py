@@ -281,6 +281,31 @@ class RobustPlan:
     tried: list[dict[str, Any]]
 
 
+def _inflation_scan(inst: Instance, algorithm: str, noise: NoiseModel, inflations: tuple[float, ...],
+                    tried: list[dict[str, Any]], *, robots: int | None, seed: int | None, check: bool | None, runs: int,
+                    mc_seed: int | None, horizon: float | None, label: dict[str, Any]):
+    """Per inflation in order: plan ``algorithm`` on the inflated lengths, turn the slack into holds
+    (slack_walks) and run the Monte Carlo; yields ``(result, walks, robustness)`` and records each
+    try in ``tried`` (with ``label``).  Stops at the first inflation the planner refuses.  ``check`` goes
+    to plan_latency (None: its default); unless it is False the slack walks' r(v) is guarded too."""
+    from .planners import plan_latency
+
+    for delta in inflations:
+        try:
+            big = inflate_instance(inst, delta)
+            res = plan_latency(big, algorithm, robots=robots, seed=seed, check=check)
+        except (InstanceError, ValueError) as exc:
+            tried.append({**label, "inflation": delta, "error": str(exc)})
+            return
+        walks = slack_walks(inst, big, res.walks, delta)
+        if check is not False and np.any(latency(inst, walks) > inst.r + 1e-6):  # cannot happen (see slack_walks)
+            raise AssertionError(f"slack walks at inflation {delta} violate r(v)")
+        rb = evaluate_robustness(inst, walks, noise, runs=runs, seed=mc_seed, horizon=horizon)
+        tried.append({**label, "inflation": delta, "robots": len(walks),
+                      "max_violation_probability": rb["max_violation_probability"]})
+        yield delta, res, walks, rb
+
+
 def plan_latency_robust(inst: Instance, algorithm: str, noise: NoiseModel, risk: float, *,
                         robots: int | None = None, seed: int | None = None, runs: int = 1000,
                         mc_seed: int | None = 0, horizon: float | None = None,
@@ -291,28 +316,13 @@ def plan_latency_robust(inst: Instance, algorithm: str, noise: NoiseModel, risk:
     can change the walks); the grid is scanned in order and the first plan that passes is taken.
     Raises ValueError if none does, or the planner fails first (too large an inflation for r(v)).
     """
-    from .planners import plan_latency
-
     if not 0 <= risk < 1:
         raise ValueError(f"risk: must be in [0, 1), got {risk}")
     tried: list[dict[str, Any]] = []
     nominal = None
-    for delta in inflations:
-        try:
-            big = inflate_instance(inst, delta)
-            res = plan_latency(big, algorithm, robots=robots, seed=seed)
-        except (InstanceError, ValueError) as exc:
-            tried.append({"inflation": delta, "error": str(exc)})
-            break
-        if nominal is None:
-            nominal = res.robots
-        walks = slack_walks(inst, big, res.walks, delta)
-        L = latency(inst, walks)
-        if np.any(L > inst.r + 1e-6):  # cannot happen (see slack_walks); guard the claim
-            raise AssertionError(f"slack walks at inflation {delta} violate r(v)")
-        rb = evaluate_robustness(inst, walks, noise, runs=runs, seed=mc_seed, horizon=horizon)
-        tried.append({"inflation": delta, "robots": len(walks),
-                      "max_violation_probability": rb["max_violation_probability"]})
+    for delta, res, walks, rb in _inflation_scan(inst, algorithm, noise, inflations, tried, robots=robots, seed=seed,
+                                                 check=None, runs=runs, mc_seed=mc_seed, horizon=horizon, label={}):
+        nominal = res.robots if nominal is None else nominal
         mv = rb["max_violation_probability"]
         if mv is not None and mv <= risk:
             return RobustPlan(walks, delta, len(walks), int(nominal), rb, tried)
@@ -335,8 +345,6 @@ def replan_latency_robust(inst: Instance, algorithms: tuple[str, ...] | str, noi
     nothing meets ``risk`` the plan with the smallest maximum violation probability is returned
     (the first among equals), and its ``robustness`` says how far it is from ``risk``.  Raises
     ValueError only when no algorithm gives a plan at all."""
-    from .planners import plan_latency
-
     if not 0 <= risk < 1:
         raise ValueError(f"risk: must be in [0, 1), got {risk}")
     algorithms = (algorithms,) if isinstance(algorithms, str) else tuple(dict.fromkeys(algorithms))
@@ -344,18 +352,10 @@ def replan_latency_robust(inst: Instance, algorithms: tuple[str, ...] | str, noi
     best: RobustPlan | None = None
     best_p = 2.0
     for alg in algorithms:
-        for delta in inflations:
-            try:
-                big = inflate_instance(inst, delta)
-                res = plan_latency(big, alg, robots=robots, seed=seed, check=False)
-            except (InstanceError, ValueError) as exc:
-                tried.append({"algorithm": alg, "inflation": delta, "error": str(exc)})
-                break
-            walks = slack_walks(inst, big, res.walks, delta)
-            rb = evaluate_robustness(inst, walks, noise, runs=runs, seed=mc_seed, horizon=horizon)
+        for delta, _res, walks, rb in _inflation_scan(inst, alg, noise, inflations, tried, robots=robots, seed=seed,
+                                                      check=False, runs=runs, mc_seed=mc_seed, horizon=horizon,
+                                                      label={"algorithm": alg}):
             mv = rb["max_violation_probability"]
-            tried.append({"algorithm": alg, "inflation": delta, "robots": len(walks),
-                          "max_violation_probability": mv})
             cand = RobustPlan(walks, delta, len(walks), robots, rb, tried)
             if mv is not None and mv <= risk:
                 return cand
