@@ -14,7 +14,7 @@ export HOME ?= $(abspath out/home)
 export PATH := $(BIN):$(PATH)
 export MPLBACKEND := Agg
 
-.PHONY: demo test lint bench venv clean
+.PHONY: demo test lint bench venv clean docs
 
 $(VENV)/.runtime: requirements.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -45,6 +45,11 @@ TESTS ?= tests src/persmon_msgs_json/test src/persmon_planner/test src/persmon_r
 test: $(VENV)/.pkgs $(VENV)/.dev
 	mkdir -p out
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 101 ))} $(BIN)/python -m pytest $(TESTS) $(PYTEST_ARGS)
+
+## docs: the documentation site (MkDocs) in out/site; fails on any warning (as CI runs it)
+docs: $(VENV)/.pkgs $(VENV)/.dev
+	cp bench/README.md docs/benchmarks.md
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 lint: $(VENV)/.dev
 	$(BIN)/ruff check src tests bench

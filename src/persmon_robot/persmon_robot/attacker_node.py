@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Detection, Plan, Status, Visit, Visits, topics
@@ -28,14 +27,17 @@ from persmon_planner.game.attacker import MODELS, decide
 from persmon_planner.game.team import jump_chain, region_counts, region_spec
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from persmon_planner.nodes.params import DescribedNode
 
 
-class AttackerNode(Node):
+class AttackerNode(DescribedNode):
     """Parameters: ``attacker_id``, ``robot`` (watched), ``start`` and ``T`` (sim s of observation),
     ``Lambda`` (risk aversion), ``L`` (attack duration), ``psi`` (capture penalty), ``rho``
     (defender's capture reward), ``model`` (mle|oracle|bayes), ``samples`` (bayes posterior draws),
     ``region`` (comma-separated vertex ids; default: the watched robot's region in the plan), ``seed``,
     ``decision_lag`` (sim s waited after the observation window so that its last visits have arrived)."""
+
+    PARAM_DOCS = "attacker"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_attacker"), **kwargs)

@@ -47,7 +47,6 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
@@ -56,6 +55,7 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.latency.robustness import NoiseModel
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from persmon_planner.nodes.params import DescribedNode
 
 from .base_motion import set_stamp, stamp_s, yaw_quaternion
 from .schedule import vertex_positions
@@ -106,12 +106,14 @@ class Traversal:
         return float(np.hypot(*(self.p1 - self.p0)) / self.moving)
 
 
-class BaseSimNode(Node):
+class BaseSimNode(DescribedNode):
     """Parameters: ``robot_id`` and ``namespace`` (default: own namespace, else ``/robot_<k>``),
     ``engine`` (kinematic), ``max_speed`` (length units per sim s; the plan's timeline is at 1),
     ``speed_cv``, ``stop_rate``, ``stop_mean``, ``seed``, ``tick`` (wall s), ``goal_margin``,
     ``start_vertex`` (id where the base starts before any ``initialpose``; default the first);
     with ``engine:=irsim`` also ``robots`` and the ``irsim_*`` parameters of ``irsim_fleet``."""
+
+    PARAM_DOCS = "base_sim"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_base_sim"), **kwargs)

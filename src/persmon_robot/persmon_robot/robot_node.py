@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
@@ -24,6 +23,7 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
 from persmon_planner.nodes.liveness_ros import DEFAULT_LEASE, ProgressPublisher
+from persmon_planner.nodes.params import DescribedNode
 from persmon_planner.plans import plan_to_chains, plan_to_walks
 
 from .base_motion import stamp_s
@@ -32,7 +32,7 @@ from .pose import interpolate, next_visit, yaw_quaternion
 from .token_ring import check_payload
 
 
-class RobotNode(Node):
+class RobotNode(DescribedNode):
     """Parameters: ``robot_id``; ``seed`` (Markov sampling; default robot_id); ``tick`` (wall s
     between publishing rounds); ``heartbeat`` (sim s between ``alive`` status messages; and, but for
     ``distributed`` robots, at least ``heartbeat_wall`` wall s);
@@ -52,6 +52,8 @@ class RobotNode(Node):
     ``step_on_clock``: also step on every /clock message that moves time (for a lockstep clock, which
     publishes only when time moves: the robot answers a jump at once instead of at its next tick, so
     ``tick`` can be long and an idle team costs the machine few wake-ups)."""
+
+    PARAM_DOCS = "robot"
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)

@@ -190,7 +190,7 @@ def cross_simulation(
     spec: GameSpec, strategies: dict[str, np.ndarray], models: tuple[str, ...], Ts: np.ndarray, lams: np.ndarray,
     cfg: GameConfig,
 ) -> dict[str, dict[str, dict]]:
-    """cross[strategy][model]: the same attackers (T_k, Lambda_k and walk seed [seed, 5, k]) of every
+    """``cross[strategy][model]``: the same attackers (T_k, Lambda_k and walk seed [seed, 5, k]) of every
     model against every strategy; renege fraction, mean attacker payoff and its standard error.
 
     The simulation's random numbers are independent of the robust objective's, so the table is an

@@ -12,10 +12,10 @@ import math
 import time
 from dataclasses import dataclass
 
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from persmon_msgs_json import Status, topics
+from persmon_planner.nodes.params import DescribedNode
 
 from .common import spin_node
 from .liveness_ros import DEFAULT_LEASE, subscribe_progress
@@ -41,7 +41,7 @@ def lockstep_target(t: float, reporters: dict[str, Reporter], window: float, wal
     return max(t, min(counted) + window) if counted else t
 
 
-class ClockNode(Node):
+class ClockNode(DescribedNode):
     """Simulated clock: sim time advances by ``speed`` seconds per wall second.
 
     Parameters: ``rate`` (Hz, wall), ``speed``, ``start`` (sim s), ``stop_at`` (sim s; the node
@@ -52,6 +52,8 @@ class ClockNode(Node):
     clock also waits, up to ``drain_timeout`` wall s, until every live reporter has reached it),
     ``lease`` and ``stall_timeout`` (wall s).
     """
+
+    PARAM_DOCS = "clock"
 
     def __init__(self, **kwargs) -> None:
         super().__init__("persmon_clock", **kwargs)

@@ -11,12 +11,12 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Visit, Visits, topics
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
+from persmon_planner.nodes.params import DescribedNode
 
 from ..detections import DetectionLedger
 from ..instance import instance_from_dict
@@ -24,11 +24,13 @@ from ..online import OnlineTracker
 from .common import VisitPublishers, each_visit, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
-class EstimatorNode(Node):
+class EstimatorNode(DescribedNode):
     """Parameters: ``event_rate`` (the model's events per sim s per unit psi), ``report_period`` (sim s
     between updates), ``decision_lag`` (sim s a report may take to arrive), ``estimate_strength``,
     ``estimate_threshold`` and ``estimate_durations`` (also a duration scale per vertex, GapEstimator;
     else psi only, ArrivalEstimator)."""
+
+    PARAM_DOCS = "estimator"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_estimator"), **kwargs)

@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import (
@@ -34,6 +33,7 @@ from persmon_msgs_json import (
 )
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
+from persmon_planner.nodes.params import DescribedNode
 
 from .. import measurement as ms
 from ..detections import DetectionLedger
@@ -55,7 +55,7 @@ from .liveness_ros import monitor_liveness
 from .monitor_inputs import MonitorInputs
 
 
-class MonitorNode(MonitorInputs, Node):
+class MonitorNode(MonitorInputs, DescribedNode):
     """Parameters: ``report_period`` (sim s), ``output_dir`` ('' = write nothing), ``warmup`` (sim s; earlier
     gaps are not in the maximum); ``event_rate`` (per sim s per unit psi, for f when no truth gives it),
     ``decision_lag`` (sim s a report may take); ``write_period`` (wall s: the files in ``output_dir`` are
@@ -65,6 +65,8 @@ class MonitorNode(MonitorInputs, Node):
     ``lease``, ``stuck_timeout``, ``join_timeout`` (wall s), ``loss_timeout`` (sim s; 0 = from the plan),
     ``replan``, ``replan_window`` (wall s), ``expected_lag`` and ``replan_delay`` (sim s); ``history`` (sim s
     of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold)."""
+
+    PARAM_DOCS = "monitor"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_monitor"), **kwargs)

@@ -8,19 +8,19 @@ from __future__ import annotations
 
 from typing import Any
 
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import MessageError, Plan, Status, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
+from persmon_planner.nodes.params import DescribedNode
 
 from ..instance import InstanceError, instance_to_dict, load_instance
 from ..scenario import default_instance_path
 from .common import guard, now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 
-class PlannerNode(Node):
+class PlannerNode(DescribedNode):
     """Parameters: ``instance`` (path; '' = the shipped default), ``kind`` (walks|markov),
     ``algorithm`` (markov: also ``regions``, connected regions with random walks, the start
     of the distributed algorithm), ``robots`` (0 = fewest meeting the constraints, walks only), ``objective``
@@ -29,6 +29,8 @@ class PlannerNode(Node):
     after a loss keep the model, see :meth:`replan_robust`) with ``speed_cv``, ``stop_rate``,
     ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
     of ``persmon plan``) as the first plan instead of planning."""
+
+    PARAM_DOCS = "planner"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("persmon_planner", **kwargs)

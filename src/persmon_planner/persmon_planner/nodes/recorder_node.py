@@ -17,10 +17,10 @@ import re
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from persmon_msgs_json import topics
+from persmon_planner.nodes.params import DescribedNode
 
 from .common import VisitPublishers, log_at_shutdown, spin_node
 
@@ -66,9 +66,11 @@ def message_class(msgtype: str):
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
-class RecorderNode(Node):
+class RecorderNode(DescribedNode):
     """Parameters: ``output`` (the bag directory to create; required), ``topics`` (regex),
     ``robots`` (subscribe to ``/robot_<k>/pose`` for k < robots from the start)."""
+
+    PARAM_DOCS = "recorder"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_recorder"), **kwargs)

@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import Plan, Status, Visit, Visits, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
+from persmon_planner.nodes.params import DescribedNode
 
 from .. import markers as mk
 from ..instance import instance_from_dict
@@ -30,9 +30,11 @@ MARKERS = "/persmon/markers"
 _KIND = {"sphere": Marker.SPHERE, "text": Marker.TEXT_VIEW_FACING, "line_list": Marker.LINE_LIST}
 
 
-class VizNode(Node):
+class VizNode(DescribedNode):
     """Parameters: ``rate`` (wall Hz of colour updates), ``static_period`` (wall s between
     repeats of the static markers; 0 = only on change), ``frame`` (default ``map``)."""
+
+    PARAM_DOCS = "viz"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_viz"), **kwargs)

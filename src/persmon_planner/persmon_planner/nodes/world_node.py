@@ -14,7 +14,6 @@ from collections import deque
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from std_msgs.msg import String
 
 from persmon_msgs_json import (
@@ -31,6 +30,7 @@ from persmon_msgs_json import (
 )
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
+from persmon_planner.nodes.params import DescribedNode
 
 from ..instance import instance_from_dict
 from ..world import AttackJudge, EventWorld, parse_attack
@@ -39,12 +39,14 @@ from .common import VisitPublishers, each_visit, now_s, publish_json, spin_node,
 TRUTH_CHUNK = 10_000  # events per truth message (well below max_walk_length)
 
 
-class WorldNode(Node):
+class WorldNode(DescribedNode):
     """Parameters: ``event_rate`` (events per sim s per unit psi; 0 = none), ``event_seed``,
     ``truth_period`` (sim s between ``/persmon/truth/events`` messages), ``decision_lag`` (sim s an
     attack's outcome waits for late visits); ``true_psi`` and ``true_duration_scale`` change the truth
     mid-run (``ros2 param set /persmon_world true_psi "[...]"``), as do ``change_at`` (sim s; 0 = never)
     with ``change_psi_factor`` and ``change_duration_factor`` (every vertex's psi and duration, once)."""
+
+    PARAM_DOCS = "world"
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_world"), **kwargs)
