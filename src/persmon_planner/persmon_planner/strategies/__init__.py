@@ -21,7 +21,7 @@ from .base import (
 )
 from .comm import CommModel
 
-_MODULES = ("random_walk", "conscientious")
+_MODULES = ("random_walk", "conscientious", "heuristic", "bayesian", "routes", "dta")
 
 
 def _load_all() -> None:

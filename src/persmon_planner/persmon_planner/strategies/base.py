@@ -121,6 +121,11 @@ class Strategy:
             if not nb:
                 raise ValueError(f"instance {inst.name!r}: vertex {inst.ids[i]!r} has no out-neighbour; "
                                  "a reactive strategy needs every vertex to have one")
+        self.initial_team = self.team
+        self.setup()
+
+    def setup(self) -> None:
+        """Subclass hook: the strategy's own state and parameters (called at the end of ``__init__``)."""
 
     # ------------------------------------------------------------------ helpers
     def _check_team(self, team: Sequence[int]) -> tuple[int, ...]:
@@ -161,6 +166,28 @@ class Strategy:
         tol = rtol * max(1.0, abs(best))
         return self.choose([c for c, s in vals.items() if s >= best - tol])
 
+    def team_starts(self) -> dict[int, int]:
+        """Start vertex of every robot of the initial team: ``params["start"]`` (a list in team order,
+        or a mapping robot -> vertex) if given, else the planner's spread
+        ``spread_starts(inst, team_size, params.get("seed", 0))`` (STRATEGY_API.md)."""
+        st = self.params.get("start")
+        team = self.initial_team
+        if st is None:
+            sp = spread_starts(self.inst, len(team), int(self.params.get("seed", 0)))
+            return {r: sp[k] for k, r in enumerate(team)}
+        if isinstance(st, Mapping):
+            out = {int(r): self._vertex(v, f"params.start[{r}]") for r, v in st.items()}
+        elif isinstance(st, Sequence) and not isinstance(st, str):
+            if len(st) != len(team):
+                raise ValueError(f"params.start: expected {len(team)} start vertices (one per robot), got {len(st)}")
+            out = {r: self._vertex(v, f"params.start[{k}]") for k, (r, v) in enumerate(zip(team, st))}
+        else:
+            raise ValueError(f"params.start: expected a list or a mapping of start vertices, got {st!r}")
+        missing = [r for r in team if r not in out]
+        if missing:
+            raise ValueError(f"params.start: no start vertex for robots {missing}")
+        return out
+
     def first_hop(self, vertex: int, target: int) -> int:
         """The next vertex on a shortest path from ``vertex`` to ``target`` (``target != vertex``)."""
         return self.inst.path(vertex, target)[1]
@@ -182,8 +209,8 @@ class Strategy:
         v = self._vertex(vertex, "start vertex")
         self.current = v
         self.now = self.start_time = float(time)
-        self.last[:] = self.start_time
-        self.own_last[:] = self.start_time
+        np.maximum(self.last, self.start_time, out=self.last)  # news heard before the start is kept
+        np.maximum(self.own_last, self.start_time, out=self.own_last)
         self.started = True
         self.on_start(v, float(time))
 
