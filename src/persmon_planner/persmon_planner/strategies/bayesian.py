@@ -17,7 +17,7 @@
   candidates are the neighbours no other robot intends to visit (all, if every one is claimed);
   the prior of a candidate ``v`` is its look-ahead average idleness ``0.75 a(v) + 0.25 max a(w)``
   over its unclaimed neighbours ``w`` (``a`` = mean of the closed idleness intervals and the open
-  one), normalised (uniform while all are ~0); posterior = prior x likelihood of ``u -> v``; the
+  one; just ``a(v)`` for a dead end or when every neighbour is claimed), normalised (uniform while all are ~0); posterior = prior x likelihood of ``u -> v``; the
   robot takes the largest posterior, ties to the shortest edge, then the rng.  The normalised
   entropy ``H`` of the posterior sets the step of the learning: at the next decision, from the
   new vertex, the arc from the previous vertex to the candidate of lowest visit count per degree
@@ -205,7 +205,8 @@ class ConcurrentBayesianLearning(Strategy):
         a = self.avg_idleness(time)
         prior = np.zeros(len(cands))
         for k, v in enumerate(cands):
-            second = [w for w in self.neighbours(v) if not all_claimed and not self.claimed(w)]
+            nbv = self.neighbours(v)
+            second = [] if len(nbv) == 1 or all_claimed else [w for w in nbv if not self.claimed(w)]
             m2 = max((a[w] for w in second), default=0.0)
             prior[k] = a[v] if m2 <= 1e-3 else self.w_first_layer * a[v] + (1 - self.w_first_layer) * m2
         s = prior.sum()
