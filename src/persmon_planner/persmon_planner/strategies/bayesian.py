@@ -17,7 +17,8 @@
   candidates are the neighbours no other robot intends to visit (all, if every one is claimed);
   the prior of a candidate ``v`` is its look-ahead average idleness ``0.75 a(v) + 0.25 max a(w)``
   over its unclaimed neighbours ``w`` (``a`` = mean of the closed idleness intervals and the open
-  one; just ``a(v)`` for a dead end or when every neighbour is claimed), normalised (uniform while all are ~0); posterior = prior x likelihood of ``u -> v``; the
+  one; just ``a(v)`` for a dead end or when every neighbour is claimed), normalised (uniform
+  while all are ~0); posterior = prior x likelihood of ``u -> v``; the
   robot takes the largest posterior, ties to the shortest edge, then the rng.  The normalised
   entropy ``H`` of the posterior sets the step of the learning: at the next decision, from the
   new vertex, the arc from the previous vertex to the candidate of lowest visit count per degree
