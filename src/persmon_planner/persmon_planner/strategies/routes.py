@@ -41,24 +41,29 @@ from ..routing.tsp import _or_opt, _two_opt, tour_length
 from .base import Strategy, register
 
 
+def _nearest_neighbour(D: np.ndarray, s: int) -> list[int]:
+    t, left = [s], set(range(len(D))) - {s}
+    while left:
+        u = t[-1]
+        w = min(left, key=lambda v: (D[u, v], v))
+        t.append(w)
+        left.discard(w)
+    return t
+
+
 def shared_tour(D: np.ndarray) -> list[int]:
-    """A deterministic short tour (every robot must compute the same one without talking): the
-    better of the nearest-neighbour and the MST-preorder tours, each polished by 2-opt (symmetric
-    ``D``) or or-opt (asymmetric).  The project's ``tsp_tour`` is time-budgeted local search, whose result
-    can differ between two robots' runs, so it is not used here."""
+    """A deterministic short tour (every robot must compute the same one without talking): the best
+    of nearest-neighbour tours from up to 17 evenly spaced starts and the MST-preorder tour, each
+    polished by 2-opt (symmetric ``D``) or or-opt (asymmetric).  The project's ``tsp_tour`` is
+    time-budgeted local search, whose result can differ between two robots' runs, so it is not
+    used here (on the patrolling_sim maps this is within 1.5 % of it: docs/strategies.md)."""
     n = len(D)
     if n <= 3:
         return list(range(n))
-    nn = [0]
-    left = set(range(1, n))
-    while left:
-        u = nn[-1]
-        w = min(left, key=lambda v: (D[u, v], v))
-        nn.append(w)
-        left.discard(w)
-    best: list[int] | None = None
     sym = np.allclose(D, D.T)
-    for t in (nn, mst_tour(D)):
+    best: list[int] | None = None
+    starts = [_nearest_neighbour(D, s) for s in range(0, n, max(1, n // 16))]
+    for t in starts + [mst_tour(D)]:
         t = _two_opt(D, t) if sym else _or_opt(D, t)
         if best is None or tour_length(D, t) < tour_length(D, best) - 1e-9:
             best = t
