@@ -56,7 +56,7 @@ def shared_tour(D: np.ndarray) -> list[int]:
     of nearest-neighbour tours from up to 17 evenly spaced starts and the MST-preorder tour, each
     polished by 2-opt (symmetric ``D``) or or-opt (asymmetric).  The project's ``tsp_tour`` is
     time-budgeted local search, whose result can differ between two robots' runs, so it is not
-    used here (on the patrolling_sim maps this is within 1.5 % of it: docs/strategies.md)."""
+    used here (on the patrolling_sim maps it matches it, but for broughton, +0.6 %)."""
     n = len(D)
     if n <= 3:
         return list(range(n))
