@@ -123,3 +123,25 @@ def test_sample_legs_crossing_robots():
     assert snaps[20][1][0] == pytest.approx((5.0, 0.0))
     ev = interference_events(snaps, 1.0)
     assert len(ev) == 1 and 4.5 <= ev[0][0] <= 5.0
+
+
+def test_periodic_exact_against_cyclic_gaps_and_long_runs():
+    from persmon_planner.idleness import periodic_idleness_stats
+
+    period = 10.0
+    one = [(0, 1.0, 0), (1, 2.0, 0), (0, 4.0, 1), (1, 9.0, 1), (0, 8.0, 0)]  # vertex 2 never visited
+    s = periodic_idleness_stats(one, 3, period)
+    # vertex 0 at 1, 4, 8: gaps 3, 4 and the wrap 1 + 10 - 8 = 3; vertex 1 at 2, 9: gaps 7 and 3
+    assert s["vertices"][0] == {"mean": pytest.approx(10 / 3), "stddev": pytest.approx(math.sqrt(2 / 9)), "visits": 3}
+    assert s["vertices"][1]["mean"] == 5.0 and s["vertices"][1]["stddev"] == 2.0
+    assert s["vertices"][2] == {"mean": 0.0, "stddev": 0.0, "visits": 0} and s["cycles"] == 0
+    assert (s["min"], s["max"], s["intervals"]) == (3.0, 7.0, 5)
+    # the long-run limit: the peer's statistics over K repetitions tend to the periodic ones
+    K = 400
+    long = [(v, t + k * period, r) for k in range(K) for v, t, r in one]
+    lim = idleness_stats(long, 3)
+    assert lim["vertices"][0]["mean"] == pytest.approx(s["vertices"][0]["mean"], rel=1e-2)
+    assert lim["global_avg"] == pytest.approx(s["global_avg"], rel=1e-2)
+    assert (lim["min"], lim["max"]) == (s["min"], s["max"])
+    with pytest.raises(ValueError, match="period"):
+        periodic_idleness_stats([(0, 10.0, 0)], 1, period)

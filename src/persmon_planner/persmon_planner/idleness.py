@@ -69,15 +69,19 @@ def idleness_stats(visits: Iterable[Sequence[Any]], n: int, *, start: float = 0.
         if last[v] is not None:
             per[v].append(t - last[v])
         last[v] = t
+    return _summary(per, [len(p) for p in per])
+
+
+def _summary(per: list[list[float]], visits: list[int]) -> dict[str, Any]:
+    n = len(per)
     vertices = []
     means = np.zeros(n)
     for v in range(n):
         a = np.asarray(per[v])
         m = float(a.mean()) if a.size else 0.0
-        s = float(a.std()) if a.size else 0.0
         means[v] = m
-        vertices.append({"mean": m, "stddev": s, "visits": int(a.size)})
-    allint = np.concatenate([np.asarray(p) for p in per]) if vis else np.zeros(0)
+        vertices.append({"mean": m, "stddev": float(a.std()) if a.size else 0.0, "visits": int(visits[v])})
+    allint = np.concatenate([np.asarray(p, dtype=float) for p in per])
     have = allint.size > 0
     return {
         "vertices": vertices,
@@ -89,10 +93,34 @@ def idleness_stats(visits: Iterable[Sequence[Any]], n: int, *, start: float = 0.
         "global_avg": float(allint.mean()) if have else None,
         "global_stddev": float(allint.std()) if have else None,
         "max": float(allint.max()) if have else None,
-        "cycles": int(min(len(p) for p in per)),
+        "cycles": int(min(visits)),
         "intervals": int(allint.size),
         "vertices_without_interval": int(sum(1 for p in per if not p)),
     }
+
+
+def periodic_idleness_stats(visits: Iterable[Sequence[Any]], n: int, period: float) -> dict[str, Any]:
+    """The same block, exact, for a schedule that repeats with ``period`` (a walk plan's hyperperiod).
+
+    ``visits`` are those of one period, times in ``[0, period)``.  In the long run every visit has
+    a predecessor, its cyclic one (the last visit of the vertex one period earlier wraps around),
+    so the intervals are the cyclic gaps, each once; the discarded first visit weighs nothing in
+    the limit.  ``visits`` per vertex and ``cycles`` are per period.  A vertex never visited has no
+    interval (mean 0, counted in ``vertices_without_interval``; its idleness grows without bound).
+    """
+    if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+        raise ValueError(f"period: expected a finite number > 0, got {period!r}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n: expected a vertex count >= 1, got {n!r}")
+    vis = _visit_list(visits, int(n), 0.0, None)
+    for t, _ in vis:
+        if t >= period:
+            raise ValueError(f"visits: time {t} is not in [0, period = {period})")
+    times: list[list[float]] = [[] for _ in range(n)]
+    for t, v in vis:
+        times[v].append(t)
+    per = [[b - a for a, b in zip(ts, ts[1:])] + ([ts[0] + period - ts[-1]] if ts else []) for ts in times]
+    return _summary(per, [len(ts) for ts in times])
 
 
 # ---------------------------------------------------------------------- interferences

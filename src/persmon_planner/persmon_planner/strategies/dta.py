@@ -82,12 +82,12 @@ class _DTABase(Strategy):
         arr = np.asarray(last, dtype=float)
         if not np.isfinite(arr).all():
             raise ValueError(f"{msg.kind} message: data.last: expected finite numbers")
-        np.maximum(self.last, arr, out=self.last)
         g = msg.data.get("goal")
-        if g is None:
-            return None
-        g = self._vertex(g, f"{msg.kind} message: data.goal")
-        self.last[g] = max(self.last[g], msg.time)
+        if g is not None:
+            g = self._vertex(g, f"{msg.kind} message: data.goal")  # validated before anything changes
+        np.maximum(self.last, arr, out=self.last)
+        if g is not None:
+            self.last[g] = max(self.last[g], msg.time)
         return g
 
     def send_state(self) -> None:
