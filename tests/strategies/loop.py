@@ -1,7 +1,9 @@
 """A tiny ROS-free event loop for the strategy tests: robots on edges, messages through a CommModel.
 
 Written for the tests (independent of the sim engine): each robot travels ``length_matrix[u, v]``
-sim s per edge; at an arrival every message due by then is delivered first, then ``on_arrival``.
+sim s per edge; at an arrival every message due by then is delivered first (a message due at the
+same instant included), then ``on_arrival``.  Events: (time, priority, order, ...) with messages
+before attritions before arrivals at equal times.
 """
 
 from __future__ import annotations
@@ -20,21 +22,21 @@ def run(inst, name, robots, horizon, *, seed=0, params=None, comm=None, attritio
     starts = starts or spread_starts(inst, robots, seed)
     strat = {r: make_strategy(name, inst, r, team, params, np.random.default_rng([seed, r])) for r in team}
     comm = comm or CommModel()
-    events = []  # (time, order, kind, robot, payload)
+    events = []  # (time, priority, order, robot, payload): priority 0 message, 1 attrition, 2 arrival
     order = 0
     for r in team:
         strat[r].start(starts[r], 0.0)
-        heapq.heappush(events, (0.0, order, 1, r, starts[r]))
+        heapq.heappush(events, (0.0, 2, order, r, starts[r]))
         order += 1
     for k, t in enumerate(attrition):
-        heapq.heappush(events, (t, -1, 0, -1, k))
+        heapq.heappush(events, (t, 1, k, -1, k))
     visits, alive = [], set(team)
     pos = {r: inst.xy[starts[r]] for r in team}
     while events:
-        t, _, kind, r, payload = heapq.heappop(events)
+        t, kind, _, r, payload = heapq.heappop(events)
         if t > horizon:
             break
-        if kind == 0:  # attrition: the lowest-id remaining robot stops
+        if kind == 1:  # attrition: the lowest-id remaining robot stops
             if len(alive) > 1:
                 alive.discard(min(alive))
                 for q in alive:
@@ -42,7 +44,7 @@ def run(inst, name, robots, horizon, *, seed=0, params=None, comm=None, attritio
             continue
         if r not in alive:
             continue
-        if kind == 2:  # a message delivery
+        if kind == 0:  # a message delivery
             strat[r].on_message(payload, t)
             continue
         v = payload
@@ -58,8 +60,8 @@ def run(inst, name, robots, horizon, *, seed=0, params=None, comm=None, attritio
             for q in alive - {r}:
                 due = comm.deliver(msg, pos[r], pos[q])
                 if due is not None:
-                    heapq.heappush(events, (due, order, 2, q, msg))
+                    heapq.heappush(events, (due, 0, order, q, msg))
                     order += 1
-        heapq.heappush(events, (t + float(inst.length_matrix[v, nxt]), order, 1, r, nxt))
+        heapq.heappush(events, (t + float(inst.length_matrix[v, nxt]), 2, order, r, nxt))
         order += 1
     return visits
