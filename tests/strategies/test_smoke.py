@@ -40,3 +40,13 @@ def test_lossy_comm_and_attrition(bench_maps, name):
     late = {v for v, t, _ in visits if t > horizon / 2}
     assert late == set(range(inst.n))  # three robots left still cover the graph
     assert not any(r == 0 for _, t, r in visits if t > horizon / 4)
+
+
+@pytest.mark.parametrize("name", REACTIVE_ALGORITHMS)
+def test_out_of_range_robots_still_patrol(bench_maps, name):
+    """comm_range 1 m: robots hear each other only when they meet at a vertex; each still patrols."""
+    _need(name)
+    inst = load_instance(bench_maps / "grid.graph")
+    horizon = 60.0 * inst.n * 76.0 / 2
+    visits = run(inst, name, 3, horizon, seed=2, comm=CommModel(range=1.0))
+    assert {v for v, _, _ in visits} == set(range(inst.n))
