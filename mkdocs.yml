@@ -33,6 +33,7 @@ nav:
       - The patrolling game: concepts/game.md
       - Robust defender: concepts/robust-defender.md
       - Algorithms: concepts/algorithms.md
+      - The field's strategies: strategies.md
       - Distributed local moves: concepts/distributed.md
   - Architecture: architecture.md
   - Nodes:
@@ -69,4 +70,5 @@ nav:
       - api/routing.md
       - api/stochastic.md
       - api/game.md
+      - api/strategies.md
       - api/messages.md
