@@ -94,6 +94,45 @@ def test_cached_moments_are_the_attackers(small_spec, small_chain, model):
 
 
 @pytest.mark.parametrize("model", ["oracle", "mle", "bayes"])
+def test_bounded_moment_cache_gives_the_unbounded_values(small_spec, small_chain, model):
+    """Issue 26: a cache that fills (and evicts) within one evaluation and across evaluations gives every
+    attacker its moments, and the objective's values are those of an unbounded cache, bit for bit.
+
+    The chains walk from ``small_chain`` to a random chain R in steps (each step keeps some walks' counts:
+    hits, and changes others: misses), then return to the first chain (its entries evicted from the small
+    caches)."""
+    qT, gL = UniformInt(10, 20), Uniform(0.0, 3.0)
+    K = 24
+    R = random_chain(small_spec.adjacency, np.random.default_rng(11))
+    chains = ([small_chain] + [(1 - a) * small_chain + a * R for a in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8)]
+              + [R, small_chain, 0.9 * small_chain + 0.1 * R])
+
+    def run(cache_size):
+        obj = ModelObjective(small_spec, qT, gL, model, attackers=K, seed=9, samples=15, cache_size=cache_size)
+        vals, hits_when_full = [], 0
+        for P in chains:
+            before = obj.misses
+            full = len(obj._cache) >= cache_size
+            vals.append(obj.per_attacker(P))
+            new = obj.misses - before
+            distinct = len({c.tobytes() for c in observe_counts(small_spec, P, obj.crn)})
+            assert len(obj._cache) <= cache_size
+            hits_when_full += full and 0 < new < distinct  # the old clear lost these hits (KeyError)
+        return vals, obj, hits_when_full
+
+    ref, big, _ = run(10**9)
+    assert big.misses < K * len(chains)  # the chains share counts: the cache is used
+    for size in (0, 5, K // 2, K + 3, 2 * K):  # cleared within one evaluation (< K) and across evaluations
+        vals, obj, hits_when_full = run(size)
+        for (Y, R), (Y0, R0) in zip(vals, ref):
+            assert np.array_equal(Y, Y0) and np.array_equal(R, R0)
+        if size >= K:
+            assert hits_when_full > 0  # the case of issue 26 happened: a full cache, hits and misses at once
+    with pytest.raises(ValueError, match="cache_size"):
+        ModelObjective(small_spec, qT, gL, model, attackers=4, cache_size=-1)
+
+
+@pytest.mark.parametrize("model", ["oracle", "mle", "bayes"])
 def test_prediction_matches_simulated_attackers(small_spec, small_chain, model):
     """Predicted renege probability and expected attacker payoff against 300 simulated attackers of the
     model (fresh random numbers: their own T, Lambda, walk), within 3 combined standard errors."""

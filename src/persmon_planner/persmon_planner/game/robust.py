@@ -41,6 +41,7 @@ renege fractions are reported beside the payoffs.
 from __future__ import annotations
 
 import time
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -205,8 +206,10 @@ class ModelObjective:
         self.spec, self.T_dist, self.G, self.model = spec, T_dist, Lambda_dist, model
         self.samples, self.prior = int(samples), float(prior)
         self.crn = draw_crn(spec, T_dist, attackers, seed) if crn is None else crn
-        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
-        self.cache_size = cache_size
+        if cache_size < 0:
+            raise ValueError(f"cache_size: must be >= 0, got {cache_size}")
+        self._cache: OrderedDict[bytes, tuple[np.ndarray, np.ndarray | None]] = OrderedDict()
+        self.cache_size = int(cache_size)
         self._shared = {} if shared is None else shared  # objectives on one CRN share the last walks
         self.evaluations = 0
         self.misses = 0
@@ -230,6 +233,37 @@ class ModelObjective:
         var = np.einsum("baij,ba->bij", rows, 1.0 / na) * (spec.phi[None, None, :] + spec.psi) ** 2
         return list(u_hat), list(var)
 
+    def _lookup(self, keys: list[bytes], counts: np.ndarray) -> list[tuple]:
+        """Every attacker's moments for this evaluation: cached ones, the rest computed (one batch).
+
+        The cache is a bounded LRU (``cache_size`` entries): hits move to its end, new entries are
+        appended, and the least recently used are evicted only after this evaluation's moments are all
+        in hand, so eviction never drops an entry still needed now (issue 26: clearing the whole cache
+        between the miss computation and the lookup lost every earlier hit).  A cache smaller than one
+        evaluation's attackers only costs recomputation.
+        """
+        cache = self._cache
+        out: list = [None] * len(keys)
+        miss: dict[bytes, list[int]] = {}  # key -> the attackers with it (equal keys: equal moments)
+        for k, key in enumerate(keys):
+            hit = cache.get(key)
+            if hit is None:
+                miss.setdefault(key, []).append(k)
+            else:
+                cache.move_to_end(key)
+                out[k] = hit
+        if miss:
+            idx = np.array([ks[0] for ks in miss.values()], dtype=int)
+            self.misses += int(idx.size)
+            ms, vs = self._moments(idx, counts[idx])
+            for (key, ks), mk, vk in zip(miss.items(), ms, vs):
+                for k in ks:
+                    out[k] = (mk, vk)
+                cache[key] = (mk, vk)
+            while len(cache) > self.cache_size:
+                cache.popitem(last=False)
+        return out
+
     def per_attacker(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(Y, R): each CRN attacker's expected payoff and renege probability (Lambda integrated)."""
         spec, crn = self.spec, self.crn
@@ -243,21 +277,14 @@ class ModelObjective:
             self._shared.update(P=key_P, counts=counts, u=u_true)
         keys = [(b"%d|" % crn.seeds[k] if self.model == "bayes" else b"") + counts[k].astype(np.int16).tobytes()
                 for k in range(crn.K)]
-        miss = np.array([k for k in range(crn.K) if keys[k] not in self._cache], dtype=int)
-        if miss.size:
-            self.misses += int(miss.size)
-            if len(self._cache) + miss.size > self.cache_size:
-                self._cache.clear()
-            ms, vs = self._moments(miss, counts[miss])
-            for k, mk, vk in zip(miss, ms, vs):
-                self._cache[keys[k]] = (mk, vk)
+        moments = self._lookup(keys, counts)
         if self.model == "oracle":
             Tu, inv = np.unique(crn.T, return_inverse=True)
             var_T = defender_variance(spec, P, Tu.astype(float))  # (len(Tu), n, n)
         Y = np.empty(crn.K)
         R = np.empty(crn.K)
         for k in range(crn.K):
-            m, v = self._cache[keys[k]]
+            m, v = moments[k]
             if self.model == "oracle":
                 v = var_T[inv[k]]
             w = attack_measure(m, v, self.G)
