@@ -13,7 +13,14 @@ import pytest
 
 from persmon_planner.game._ft import batched_passage_cdf, first_passage_cdf
 from persmon_planner.game.attacker import payoff_moments, rule_53
-from persmon_planner.game.defender import irreducible, random_chain
+from persmon_planner.game.defender import (
+    DefenderModel,
+    irreducible,
+    objective_inf,
+    objective_lim,
+    optimise,
+    random_chain,
+)
 from persmon_planner.game.estimation import simulate_counts
 from persmon_planner.game.robust import (
     ModelObjective,
@@ -150,23 +157,72 @@ def test_prediction_matches_simulated_attackers(small_spec, small_chain, model):
     assert pred.payoff_se > 0 and pred.renege_se > 0
 
 
-def test_robust_defender_lowers_the_worst_case(small_spec, small_chain):
-    """In-sample: the kept chain's score (max + tie-break mean) is no higher than any warm start's, each best
-    response is no worse for its model than the start it came from, and the reported values are the models'."""
-    qT, gL = UniformInt(10, 20), Uniform(0.0, 3.0)
-    objs = model_objectives(small_spec, qT, gL, ["oracle", "mle", "bayes"], attackers=30, seed=7, samples=20)
-    P2 = random_chain(small_spec.adjacency, np.random.default_rng(8))
-    starts = {"a": small_chain, "b": P2}
-    r = robust_defender(small_spec, objs, starts, max_evals=30, seed=0)
+def _u_brute(spec, P: np.ndarray, brute_force) -> np.ndarray:
+    """u_ij = phi_j S(i, j) - psi (1 - S(i, j)) (eq. 5.1) with S from path enumeration (conftest), not eq. 4.4."""
+    u = np.zeros((spec.n, spec.n))
+    for i in range(spec.n):
+        for j in range(spec.n):
+            S = 1.0 - brute_force(P, spec.lengths, i, j, spec.L)
+            u[i, j] = spec.phi[j] * S - spec.psi * (1.0 - S)
+    return u
+
+
+def test_robust_defender_lowers_the_worst_case_against_fresh_simulated_attackers(small_spec, brute_force,
+                                                                                 record_property):
+    """P_robust's worst case over the models is below P_lim's, measured on fresh attackers of every model.
+
+    P_lim minimises (5.6) (Algorithm 5, 300 evaluations); P_robust is ``robust_defender`` from P_lim and
+    P_inf on 60 CRN attackers per model (validation: 180 more).  Then, per strategy and model, A = 600 new
+    attackers with seeds used nowhere in the search, each played by ``simulate.play_attacker``: its own
+    T ~ q, Lambda ~ g, walk, estimate (posterior draws for bayes) and decision by rule (5.3), then the
+    attack on the continued walk.
+
+    The measure is the attacker's expected payoff given its simulated decision, u_ij(P) for attack-when(j, i)
+    (0 on renege), with S from path enumeration: the attack starts when the robot next leaves i, so by
+    the Markov property the realised payoff's mean given the decision is exactly u_ij (Rao-Blackwell: standard
+    errors 1.5-5 times smaller than the realised -psi / phi_j outcomes', which are checked to agree).
+
+    The margin: m* is the model the *search's* objectives predict worst for P_lim (chosen before the fresh
+    attackers are seen).  For every model m, mean_{m*}(P_lim) - mean_m(P_robust) > 3 standard errors of
+    the difference (independent samples).  Then max_m mean_m(P_robust) < mean_{m*}(P_lim) <= max_m mean_m(P_lim):
+    three one-sided 3-sigma tests, a false pass with probability below 0.5 %.
+    """
+    qT, gL = UniformInt(5, 10), Uniform(0.0, 3.0)  # short T: the plug-in mle attacker is over-confident
+    models = ("oracle", "mle", "bayes")
+    dm = DefenderModel(T=qT, Lambda=gL)
+    P0 = random_chain(small_spec.adjacency, np.random.default_rng(1))
+    P_lim = optimise(small_spec, lambda P: objective_lim(small_spec, P, dm), P0, max_evals=300, seed=0).P
+    P_inf = optimise(small_spec, lambda P: objective_inf(small_spec, P), P0, max_evals=300, seed=0).P
+    objs = model_objectives(small_spec, qT, gL, models, attackers=60, seed=3, samples=30)
+    val = model_objectives(small_spec, qT, gL, models, attackers=180, seed=3, samples=30, stream=8)
+    r = robust_defender(small_spec, objs, {"P_lim": P_lim, "P_inf": P_inf}, max_evals=60, seed=0, validation=val)
     assert irreducible(r.P) and np.allclose(r.P.sum(axis=1), 1)
-    assert robust_score(objs, r.P) <= min(robust_score(objs, P) for P in starts.values()) + 1e-12
-    assert r.value == pytest.approx(worst_case(objs, r.P))
-    assert r.value == pytest.approx(max(v.payoff for v in r.per_model.values()))
-    assert set(r.per_model) == {"oracle", "mle", "bayes"}
-    assert {f"BR_{m}" for m in objs} <= set(r.candidates)
-    for m, obj in objs.items():
-        assert r.candidates[f"BR_{m}"]["payoffs"][m] <= min(obj(P) for P in starts.values()) + 1e-12
-    assert r.candidates[r.start]["score"] == pytest.approx(min(c["score"] for c in r.candidates.values()))
+    assert r.value == pytest.approx(worst_case(objs, r.P)) == pytest.approx(max(v.payoff for v in r.per_model.values()))
+    m_star = max(models, key=lambda m: objs[m](P_lim))
+    A = 600
+    est: dict[tuple[str, str], tuple[float, float]] = {}
+    for name, P in (("P_lim", P_lim), ("P_robust", r.P)):
+        u = _u_brute(small_spec, P, brute_force)
+        for m in models:
+            rng = np.random.default_rng([2026, 12, 19, models.index(m), len(name)])  # fresh: no search stream
+            recs = [play_attacker(small_spec, P, int(qT.sample(rng)), float(gL.sample(rng)), rng, model=m,
+                                  samples=30) for _ in range(A)]
+            cond = np.array([0.0 if x.renege else u[x.when_i, x.vertex_j] for x in recs])
+            real = np.array([x.attacker_payoff for x in recs])
+            se_c, se_r = cond.std(ddof=1) / np.sqrt(A), real.std(ddof=1) / np.sqrt(A)
+            assert abs(real.mean() - cond.mean()) < 4 * se_r, (name, m, real.mean(), cond.mean(), se_r)
+            est[name, m] = (float(cond.mean()), float(se_c))
+            record_property(f"{name}_{m}",
+                            f"{cond.mean():.3f} +- {se_c:.3f} (realised {real.mean():.3f} +- {se_r:.3f})")
+    lim_mean, lim_se = est["P_lim", m_star]
+    for m in models:
+        rob_mean, rob_se = est["P_robust", m]
+        z = (lim_mean - rob_mean) / np.hypot(lim_se, rob_se)
+        record_property(f"z_{m}", round(float(z), 2))
+        assert z > 3.0, (m_star, m, est)
+    worst_lim = max(est["P_lim", m][0] for m in models)
+    worst_rob = max(est["P_robust", m][0] for m in models)
+    assert worst_rob < worst_lim
 
 
 def test_robust_defender_keeps_the_candidate_best_on_fresh_attackers(small_spec, small_chain):
