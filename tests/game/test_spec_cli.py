@@ -107,25 +107,44 @@ def test_cli_json_end_to_end_small(tmp_path, capsys):
 
 
 def test_cli_robust_defender_json_small(capsys):
-    """``--defender robust``: P_robust beside P_lim and P_inf, and cross[strategy][model] for each model named."""
+    """``--defender robust``: P_robust beside P_lim and P_inf, and cross[strategy][model] for each model named.
+
+    Each cross cell (attackers of that model played by ``simulate.play_attacker`` against that chain) is held
+    against the robust objective's prediction for the same chain and model (``predicted``: CRN walks with
+    Lambda integrated, an independent estimator, see tests/game/test_robust.py) within 4 combined standard
+    errors, renege fraction and payoff: the table's cells are what their labels say.  The claim that P_robust
+    lowers the worst case is tested on fresh attackers in
+    ``test_robust.py::test_robust_defender_lowers_the_worst_case_against_fresh_simulated_attackers``.
+    """
     import json
 
     ap = argparse.ArgumentParser()
     sub = ap.add_subparsers(dest="command")
     add_parser(sub)
-    args = ap.parse_args(["game", "ch5:1", "--L", "8", "--psi", "5", "--rho", "5", "--attackers", "6",
-                          "--max-evals", "15", "--renege-mc", "0", "--seed", "3", "--figure", "none", "--json",
-                          "--defender", "robust", "--models", "oracle,mle", "--robust-attackers", "4",
+    models = ["oracle", "mle", "bayes"]
+    A = 60
+    args = ap.parse_args(["game", "ch5:1", "--L", "8", "--psi", "5", "--rho", "5", "--attackers", str(A),
+                          "--max-evals", "15", "--renege-mc", "0", "--seed", "1", "--figure", "none", "--json",
+                          "--defender", "robust", "--models", ",".join(models), "--robust-attackers", "40",
                           "--robust-evals", "6", "--samples", "10"])
     assert args.func(args) == 0
     res = json.loads(capsys.readouterr().out)
     assert set(res["P_robust"]) >= set(res["P_lim"]) - {"optimisation"}
     assert set(res["cross"]) == {"P_lim", "P_inf", "P_robust"}
-    for row in res["cross"].values():
-        assert set(row) == {"oracle", "mle"}
-        for c in row.values():
-            assert 0 <= c["renege_fraction"] <= 1 and c["attacker_payoff_se"] >= 0
-            assert -5 <= c["mean_attacker_payoff"] <= 10
+    phi = np.array(INSTANCE1_PHI)
+    # graph seed 1: oracle attackers renege often, mle ones rarely, so a cell of the wrong model would fail
+    assert res["P_lim"]["predicted"]["oracle"]["renege"] > res["P_lim"]["predicted"]["mle"]["renege"] + 0.2
+    for name, row in res["cross"].items():
+        assert set(row) == set(models)
+        pred = res[name]["predicted"]
+        assert res[name]["worst_case_predicted"] == pytest.approx(max(p["payoff"] for p in pred.values()))
+        for m, c in row.items():
+            assert -5 <= c["mean_attacker_payoff"] <= phi.max()
+            f = c["renege_fraction"]
+            se_ren = np.hypot(pred[m]["renege_se"], np.sqrt(max(f * (1 - f), 1 / A) / A))
+            assert abs(f - pred[m]["renege"]) < 4 * se_ren, (name, m, c, pred[m])
+            se_pay = np.hypot(pred[m]["payoff_se"], c["attacker_payoff_se"])
+            assert abs(c["mean_attacker_payoff"] - pred[m]["payoff"]) < 4 * se_pay, (name, m, c, pred[m])
     opt = res["P_robust"]["optimisation"]
     # the chain kept is the candidate (warm starts, best responses, searches) best on the validation attackers
     cands = opt["candidates"]
