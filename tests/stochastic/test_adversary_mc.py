@@ -228,6 +228,61 @@ def test_f2_f3_match_simulated_adversary(m, kind, record_property):
         assert max(z for _, _, z in rows) > 2 * Z, [z for _, _, z in rows]  # eq. 4.17 as printed is caught
 
 
+# --------------------------------------------------------------------------- f3 where it is not 0
+def _k4_case(m: int, kind: str, s: int):
+    """K4 with unit edges (aperiodic chains: one phase class), random weights, and durations that leave
+    every vertex detectable in every joint state, so f3 > 0 (on ``CASES`` f3 is 0 on 25 of the 27: some
+    vertex always escapes, and the printed product and the correction agree at 0)."""
+    rng = np.random.default_rng(10 * m + s)
+    n = 4
+    if kind == "pmf":  # a short event (< 1 edge: always escapes) or a long one: the shared-duration case
+        durs = [{"type": "pmf", "values": [0.5, float(rng.integers(3, 6))], "probs": [0.4, 0.6]} for _ in range(n)]
+    else:
+        durs = [{"type": "uniform", "low": 0.0, "high": float(rng.uniform(4, 7))} for _ in range(n)]
+    inst = instance_from_dict({
+        "name": f"k4-{m}-{kind}-{s}",
+        "vertices": [{"id": i, "weight": float(w), "duration": d} for i, (w, d) in
+                     enumerate(zip(rng.uniform(1, 10, n), durs))],
+        "edges": [{"source": i, "target": j, "length": 1} for i in range(n) for j in range(i + 1, n)],
+    })
+    pols = [random_policy(inst, rng, sparsity=0.2) for _ in range(m)]
+    return ob.as_model(inst), pols
+
+
+def test_printed_f3_fails_against_simulated_adversary_and_the_corrected_f3_passes(record_property):
+    """Eq. 4.18 with eq. 4.17's product as printed (``min_j phi_j (1 - prod_r max_e S_r(e, j))``, the first
+    correction, the edge into j, applied so that only the shared duration differs) against the adversary of
+    4.8 simulated from the problem statement (module docstring): it watches the team, picks the vertex and
+    the joint state with the lowest estimated reward, and a fresh simulation in that state estimates the
+    reward it gets (unbiased; the best choice can only be lower).
+
+    * The corrected f3 (``ob.f3``) is bracketed on every instance: the adversary's fresh reward is not
+      below it (``z_f3_lo``) and the best observed estimate is not above it (``z_f3_hi``), within Z.
+    * The printed f3 claims a reward no adversary can push below; the simulated adversary gets more than
+      2 Z standard errors below it on some instance with 2 or 3 robots.
+    * With one robot the two formulas are the same (control)."""
+    rows = {}
+    for m in (1, 2, 3):
+        for kind in ("pmf", "uniform"):
+            for s in range(2):
+                model, pols = _k4_case(m, kind, s)
+                miss = ob.team_miss(model, pols, "adversarial")
+                sim = simulated_adversary(model, pols, [p.vertices[0] for p in pols], seed=7 + s)
+                c = compare(model, pols, sim, miss)
+                f3_lib, f3_sim, f3_se = c["f3"]
+                assert f3_lib == pytest.approx(ob.f3(model, pols), abs=1e-12)
+                assert f3_lib > 0.02, (m, kind, s, f3_lib)  # a case where f3 says something
+                assert c["z_f3_lo"] >= -Z and c["z_f3_hi"] >= -Z, (m, kind, s, c["f3"])
+                old = ob.team_miss_thesis_product(model, pols)
+                f3_old = float(np.min(model.phi * (1 - old)))
+                if m == 1:
+                    assert f3_old == pytest.approx(f3_lib, abs=1e-12)
+                rows[m, kind, s] = (f3_old, f3_lib, f3_sim, f3_se, (f3_old - f3_sim) / f3_se)
+    record_property("f3_printed_corrected_simulated_se_z", {f"{k}": [round(v, 4) for v in r] for k, r in rows.items()})
+    z_old = [r[4] for (m, _, _), r in rows.items() if m >= 2]
+    assert max(z_old) > 2 * Z, z_old  # the printed eq. 4.18 is caught
+
+
 # --------------------------------------------------------------------------- what is reachable
 def _ring(n: int, values: list[float], probs: list[float]):
     return instance_from_dict({
