@@ -103,15 +103,20 @@ def cmd_plan_markov(args: argparse.Namespace) -> int:
     bar = ProgressBar()
     try:
         opts = {} if args.start is None or args.algorithm != "direct-search" else {"start": args.start}
+        if args.max_evaluations is not None and args.algorithm == "direct-search":
+            if args.max_evaluations < 1:
+                raise ValueError(f"--max-evaluations: must be >= 1, got {args.max_evaluations}")
+            opts["max_evaluations"] = args.max_evaluations
         pols = plan_markov(inst, args.robots, objective=args.objective, algorithm=args.algorithm,
-                           seed=args.seed, progress=bar, **opts)
+                           seed=args.seed, chains=args.chains, progress=bar, **opts)
     finally:
         bar.close()
     ev = evaluate_markov(inst, pols)
     plan = markov_to_plan(inst, pols, info={"algorithm": args.algorithm, "objective": args.objective,
-                                            "expected_reward": ev["expected_reward"], "f2": ev["f2"], "f3": ev["f3"]})
+                                            "chains": args.chains, "expected_reward": ev["expected_reward"],
+                                            "f2": ev["f2"], "f3": ev["f3"]})
     _write(json.dumps(plan.to_dict(), indent=1), args.output)
-    print(f"{args.algorithm}/{args.objective}: f={ev['expected_reward']:.6g} f2={ev['f2']:.6g} "
+    print(f"{args.algorithm}/{args.objective} ({args.chains} chains): f={ev['expected_reward']:.6g} f2={ev['f2']:.6g} "
           f"f3={ev['f3']:.6g} of {ev['total_reward']:.6g}", file=sys.stderr)
     return 0
 
@@ -224,6 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
     pm.add_argument("--start", default=None, choices=["random", "partition", "orienteering-tours", "best"],
                     help="direct-search start (default: random, or partition for adversarial-vertex; best: "
                          "that and the orienteering tours, keeping the better)")
+    pm.add_argument("--chains", default="patrol", choices=["patrol", "free"],
+                    help="patrol (default): only patrol chains, as the distributed agents (irreducible on the "
+                         "robot's vertices, every vertex reached within twice the random walk's time); free: the "
+                         "thesis' unconstrained ascent, which may park a robot at one vertex (docs/markov-chains.md)")
+    pm.add_argument("--max-evaluations", type=int, default=None, metavar="N",
+                    help="direct-search: objective evaluations per robot search (default: until converged)")
     pm.add_argument("--seed", type=int, default=None)
     pm.add_argument("-o", "--output", default=None)
     pm.set_defaults(func=cmd_plan_markov)

@@ -15,8 +15,9 @@ from .objective import as_model, evaluate, time_stationary
 from .tours import orienteering_policies
 
 ALGORITHMS = ("direct-search", "orienteering-tours")
+CHAINS = ("patrol", "free")
 
-__all__ = ["ALGORITHMS", "OBJECTIVES", "MarkovPolicy", "evaluate_markov", "plan_markov", "policies_from_plan",
+__all__ = ["ALGORITHMS", "CHAINS", "OBJECTIVES", "MarkovPolicy", "evaluate_markov", "plan_markov", "policies_from_plan",
            "policies_to_plan", "prune_transient"]
 
 
@@ -37,11 +38,32 @@ def prune_transient(model: StochasticModel, policy: MarkovPolicy) -> MarkovPolic
     return MarkovPolicy([policy.vertices[a] for a in keep], P)
 
 
+def check_chains(chains: str) -> str:
+    if chains not in CHAINS:
+        raise ValueError(f"chains: expected one of {', '.join(CHAINS)}, got {chains!r}")
+    return chains
+
+
 def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str = "random",
-                algorithm: str = "direct-search", seed: int | None = None,
+                algorithm: str = "direct-search", seed: int | None = None, chains: str = "free",
                 progress: Callable[[float, str], None] | None = None, **options: Any) -> list[MarkovPolicy]:
     """Markov chains for ``robots`` robots maximising f / f2 / f3 (``objective``: random / adversarial-time /
     adversarial-vertex).
+
+    ``chains`` says which chains are admitted (``persmon plan markov --chains``, default there ``patrol``;
+    the library keeps the thesis' problem by default):
+
+    * ``"patrol"``: only *patrol chains* (:mod:`.mixing`), the rule of the distributed agents (4.7, the
+      token ring): irreducible on the robot's whole vertex set and reaching every vertex of it, on average,
+      within twice the simple random walk's time.  The direct search starts from the random walks on the
+      sets (the ``start`` choice then only picks the sets: all vertices, the Voronoi cells, or the tours'
+      vertices) and every step stays admissible, so no vertex is pruned and no robot parks.
+    * ``"free"``: the thesis' problem 4.10, any chain with one communicating class.  f is a long-run
+      average, and where edges are long against the event durations (4.9.1's instances: durations below
+      20, edges up to 116) staying at one heavy vertex scores well under f: the ascent drifts to stays of
+      probability near 1, the other vertices become transient and are pruned, and the robot parks (on
+      ``generate stochastic --n 16 --seed 4243``, 3 robots, seed 5: three chains ``[[1.0]]``).  Such a
+      plan is right for f (it is the optimum of the stated problem) but patrols nothing.
 
     ``algorithm="direct-search"``: the centralised ascent of 4.6.2 with Algorithm 5 (options go to
     :func:`~.multi.centralized_ascent` and :func:`~.direct_search.direct_search`, e.g.
@@ -59,6 +81,7 @@ def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str
     vertices are pruned).  Deterministic for a given seed.
     """
     check_objective(objective)
+    check_chains(chains)
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm: expected one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     if robots < 1:
@@ -73,7 +96,7 @@ def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str
             from .objective import local_objective
 
             cands = [plan_markov(model, robots, objective=objective, algorithm=algorithm, seed=seed, progress=progress,
-                                 **{**options, "start": st}) for st in (None, "orienteering-tours")]
+                                 chains=chains, **{**options, "start": st}) for st in (None, "orienteering-tours")]
             vals = [local_objective(model, c, range(model.n), objective) for c in cands]
             return cands[int(np.argmax(vals))]
         else:
@@ -89,10 +112,16 @@ def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str
                 start = None
             if start == "orienteering-tours":
                 tours = orienteering_policies(model, robots, tour_length)
-                opts["vertex_sets"] = [list(range(model.n))] * robots
-                opts["start"] = [_embed(model, t) for t in tours]
+                if chains == "patrol":  # a tour is a patrol chain of its own vertices, not of all of them
+                    opts["vertex_sets"] = [list(t.vertices) for t in tours]
+                    opts["start"] = [t.matrix for t in tours]
+                else:
+                    opts["vertex_sets"] = [list(range(model.n))] * robots
+                    opts["start"] = [_embed(model, t) for t in tours]
             elif start is not None:
                 opts["start"] = start
+            if chains == "patrol":
+                opts["patrol"] = True
             restarts = int(opts.pop("restarts", 1))
             rng = np.random.default_rng(seed)
             best = None
@@ -102,7 +131,13 @@ def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str
                 if best is None or res.value > best.value:
                     best = res
             pols = best.policies
-        return [prune_transient(model, p) for p in pols]
+        pols = [prune_transient(model, p) for p in pols]
+    if chains == "patrol":
+        from .mixing import check_patrol
+
+        for r, p in enumerate(pols):
+            check_patrol(model.space(p.vertices), p.matrix, what=f"robots[{r}].matrix")
+    return pols
 
 
 def _embed(model: StochasticModel, tour: MarkovPolicy) -> np.ndarray:
