@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from persmon_planner.cli import main
@@ -179,6 +180,51 @@ def test_generate_stochastic_plan_markov_best_and_evaluate_chains(tmp_path, caps
         f[start] = ev["expected_reward"]
     assert f["best"] >= max(f["random"], f["orienteering-tours"]) - 1e-9, f
     assert f["best"] == pytest.approx(max(f["random"], f["orienteering-tours"])), f
+
+
+def _moves(P: np.ndarray) -> bool:
+    """No absorbing vertex (every P_ii < 1) and one communicating class: the boolean transitive closure of the
+    support reaches every vertex from every vertex (computed here, not with the library's classes)."""
+    R = (np.asarray(P) > 0) | np.eye(len(P), dtype=bool)
+    for _ in range(len(P)):
+        R = (R.astype(int) @ R.astype(int)) > 0
+    return bool((np.diag(P) < 1.0).all() and R.all())
+
+
+def test_plan_markov_default_chains_patrol_and_free_keeps_the_parked_thesis_ascent(tmp_path, capsys):
+    """Issue 24: on ``generate stochastic --n 16 --seed 4243``, ``plan markov --robots 3 --seed 5`` parked every
+    robot (three chains ``[[1.0]]`` on vertices 3, 15 and 14, f = 22.3145, main at 99e7b86).  The default
+    (``--chains patrol``) gives chains that move, admissible patrol chains of the distributed agents' rule, each
+    on two or more vertices; ``--chains free`` is that same result.  The patrol search is bounded by
+    ``--max-evaluations`` (it runs to convergence otherwise: minutes here); every chain it visits is
+    admissible, so the property does not depend on the budget."""
+    from persmon_planner.instance import load_instance
+    from persmon_planner.stochastic.mixing import patrol_violation
+    from persmon_planner.stochastic.objective import as_model
+
+    inst_path = tmp_path / "s16.json"
+    assert main(["generate", "stochastic", "--n", "16", "--seed", "4243", "-o", str(inst_path)]) == 0
+    model = as_model(load_instance(str(inst_path)))
+    plans = {}
+    for chains, extra in (("patrol", ["--max-evaluations", "300"]), ("free", ["--chains", "free"])):
+        out = tmp_path / f"{chains}.json"
+        assert main(["plan", "markov", str(inst_path), "--robots", "3", "--seed", "5", "-o", str(out), *extra]) == 0
+        plans[chains] = json.loads(out.read_text())
+        assert plans[chains]["info"]["chains"] == chains
+    capsys.readouterr()
+    patrol = plans["patrol"]["robots"]
+    assert len(patrol) == 3
+    for r in patrol:
+        P = np.array(r["matrix"])
+        vs = [int(v) for v in r["vertices"]]
+        assert len(vs) >= 2 and _moves(P), r
+        assert patrol_violation(model.space(vs), P) is None
+    free = plans["free"]
+    assert [(r["vertices"], r["matrix"]) for r in free["robots"]] == [([3], [[1.0]]), ([15], [[1.0]]), ([14], [[1.0]])]
+    assert free["info"]["expected_reward"] == pytest.approx(22.3145, abs=1e-4)
+    assert plans["patrol"]["info"]["expected_reward"] < free["info"]["expected_reward"]  # the price of patrolling
+    with pytest.raises(SystemExit):
+        main(["plan", "markov", str(inst_path), "--robots", "1", "--chains", "parked"])
 
 
 def test_demo_refuses_a_domain_id_fast_dds_cannot_open(tmp_path):
