@@ -2,6 +2,7 @@
 
     python bench/stochastic.py            # full run (see bench/README.md for the time it takes)
     python bench/stochastic.py --quick    # small sizes, short budgets; outputs get a _quick suffix
+    python bench/stochastic.py --patrol   # only: centralised (plan markov --chains patrol|free) vs distributed
 
 Prints markdown tables, writes bench/out/stochastic[_quick].json and
 bench/out/stochastic_ascent[_quick].png (objective vs direct-search iterations per robot, like
@@ -235,11 +236,80 @@ def bench_ascent(n: int, robots: int, quick: bool, size: float, suffix: str) -> 
             "from_tours_seconds": secs_t, "adversarial": adv}
 
 
+def _chain_stats(model: StochasticModel, pols: list[MarkovPolicy]) -> dict:
+    from persmon_planner.stochastic.mixing import mean_hitting_times, patrol_violation
+
+    moving = [p for p in pols if len(p.vertices) > 1]
+    return {"f": ob.evaluate(model, pols)["expected_reward"], "sizes": [len(p.vertices) for p in pols],
+            "parked": sum(len(p.vertices) == 1 for p in pols),
+            "max_diagonal": max((float(p.matrix.diagonal().max()) for p in moving), default=1.0),
+            "worst_hitting": max(float(mean_hitting_times(model.space(p.vertices), p.matrix).max()) for p in pols),
+            "admissible": all(patrol_violation(model.space(p.vertices), p.matrix) is None for p in pols)}
+
+
+def bench_patrol(cases: list[tuple[int, int]], robots: int, time_limit: float) -> list[dict]:
+    """Centralised (4.6.2, ``plan_markov``) under ``chains="free"`` and ``"patrol"`` (all vertices per robot, the
+    CLI's default start, and on the distributed start regions) against the distributed token ring (4.7,
+    ``persmon_robot.token_ring``, chain_search on, in-memory network of the tests) from those regions, which
+    admits patrol chains only: the same constraint.  ``time_limit`` caps each centralised ascent."""
+    for p in ("src/persmon_robot", "src/persmon_msgs_json", "tests/distributed"):
+        if str(ROOT / p) not in sys.path:
+            sys.path.insert(0, str(ROOT / p))
+    from netsim import Network
+
+    from persmon_planner.replan import random_walk, regions
+    from persmon_planner.stochastic.api import plan_markov
+    from persmon_robot.token_ring import LocalMoveAgent
+
+    rows = []
+    for n, seed in cases:
+        inst = random_stochastic_instance(n, seed=seed)
+        model = ob.as_model(inst)
+        team = {r: random_walk(inst, vs) for r, vs in enumerate(regions(inst, robots))}
+        runs = {}
+        for label, kw in (("centralised, free", {"chains": "free"}),
+                          ("centralised, patrol", {"chains": "patrol"}),
+                          ("centralised, patrol, regions", {"chains": "patrol",
+                                                            "vertex_sets": [p.vertices for p in team.values()]})):
+            t0 = time.perf_counter()
+            pols = plan_markov(inst, robots, seed=5, time_limit=time_limit, **kw)
+            runs[label] = (pols, time.perf_counter() - t0)
+        net = Network({r: LocalMoveAgent(r, inst, team, chain_search=True) for r in team})
+        t0 = time.perf_counter()
+        net.start()
+        net.run(20000.0, stop=lambda nw: nw.all_converged())
+        runs["distributed (token ring), patrol"] = ([net.agents[r].policy for r in sorted(net.agents)],
+                                                    time.perf_counter() - t0)
+        for label, (pols, sec) in runs.items():
+            rows.append({"n": n, "seed": seed, "method": label, "seconds": sec, **_chain_stats(model, pols)})
+            print(rows[-1], flush=True)
+    return rows
+
+
+def print_patrol(rows: list[dict], time_limit: float) -> None:
+    print(f"\n### Centralised vs distributed under the same patrol rule (3 robots, objective f; each centralised "
+          f"ascent capped at {time_limit:g} s)\n")
+    print("| instance | method | f | robots parked | vertices per robot | max diagonal | worst hitting time | "
+          "patrol chains | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| n = {r['n']}, seed {r['seed']} | {r['method']} | {r['f']:.3f} | {r['parked']} | "
+              f"{'/'.join(map(str, r['sizes']))} | {r['max_diagonal']:.4f} | {r['worst_hitting']:.4g} | "
+              f"{r['admissible']} | {r['seconds']:.0f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--patrol", action="store_true", help="only the centralised vs distributed patrol comparison")
+    ap.add_argument("--patrol-time-limit", type=float, default=600.0, help="seconds per centralised ascent")
     args = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
+    if args.patrol:
+        rows = bench_patrol([(16, 4243), (20, 1)], 3, args.patrol_time_limit)
+        (OUT / "stochastic_patrol.json").write_text(json.dumps(rows, indent=1))
+        print_patrol(rows, args.patrol_time_limit)
+        return
     suffix = "_quick" if args.quick else ""
     t_all = time.perf_counter()
     ev = bench_eval([20, 50] if args.quick else [20, 50, 100], args.quick)
