@@ -111,6 +111,27 @@ def test_plan_is_irreducible_and_round_trips():
         plan_markov(inst, 1, algorithm="nope")
 
 
+def test_plan_patrol_chains_for_every_start_and_refuses_a_bad_choice():
+    """``chains="patrol"``: every chain returned is an admissible patrol chain of its set (stochastic.mixing) for
+    each start; the tours' start keeps the tours' vertex sets; Algorithm 4's tours pass as they are."""
+    from persmon_planner.stochastic.mixing import patrol_violation
+
+    inst = random_instance(9, "uniform", 2, size=14.0)
+    model = ob.as_model(inst)
+    tours = orienteering_policies(model, 2)
+    for start in ("random", "partition", "orienteering-tours"):
+        pols = plan_markov(inst, 2, seed=3, chains="patrol", start=start, max_rounds=1, max_evaluations=150)
+        for r, p in enumerate(pols):
+            assert patrol_violation(model.space(p.vertices), p.matrix) is None, (start, r)
+            if start == "random":
+                assert sorted(p.vertices) == list(range(9))  # no vertex pruned
+            if start == "orienteering-tours":
+                assert p.vertices == tours[r].vertices
+    assert len(plan_markov(inst, 2, algorithm="orienteering-tours", chains="patrol")) == 2
+    with pytest.raises(ValueError, match="chains"):
+        plan_markov(inst, 1, chains="parked")
+
+
 # ----------------------------------------------------------------------------- Algorithm 4
 def _simple_cycles(model, allowed):
     L = model.lengths
