@@ -227,7 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
     pm.add_argument("--objective", default="random", choices=["random", "adversarial-time", "adversarial-vertex"])
     pm.add_argument("--algorithm", default="direct-search", choices=["direct-search", "orienteering-tours"])
     pm.add_argument("--start", default=None, choices=["random", "partition", "orienteering-tours", "best"],
-                    help="direct-search start (default: random, or partition for adversarial-vertex; best: "
+                    help="direct-search start (default: partition with --chains patrol or for adversarial-vertex, "
+                         "else random; best: "
                          "that and the orienteering tours, keeping the better)")
     pm.add_argument("--chains", default="patrol", choices=["patrol", "free"],
                     help="patrol (default): only patrol chains, as the distributed agents (irreducible on the "

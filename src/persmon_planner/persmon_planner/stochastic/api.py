@@ -57,13 +57,16 @@ def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str
       token ring): irreducible on the robot's whole vertex set and reaching every vertex of it, on average,
       within twice the simple random walk's time.  The direct search starts from the random walks on the
       sets (the ``start`` choice then only picks the sets: all vertices, the Voronoi cells, or the tours'
-      vertices) and every step stays admissible, so no vertex is pruned and no robot parks.
+      vertices; default: the cells, as the distributed agents patrol regions) and every step stays
+      admissible, so no vertex is pruned and no robot parks.  On the instance of the next item the cells
+      give f = 19.55 (110 s here) against 15.79 (365 s) with every robot on all 16 vertices: a patrol chain must
+      reach every vertex of its set within the mixing bound, which is costly on the whole graph.
     * ``"free"``: the thesis' problem 4.10, any chain with one communicating class.  f is a long-run
       average, and where edges are long against the event durations (4.9.1's instances: durations below
       20, edges up to 116) staying at one heavy vertex scores well under f: the ascent drifts to stays of
       probability near 1, the other vertices become transient and are pruned, and the robot parks (on
       ``generate stochastic --n 16 --seed 4243``, 3 robots, seed 5: three chains ``[[1.0]]``).  Such a
-      plan is right for f (it is the optimum of the stated problem) but patrols nothing.
+      plan earns its f (the best the search found for the stated problem) but patrols nothing.
 
     ``algorithm="direct-search"``: the centralised ascent of 4.6.2 with Algorithm 5 (options go to
     :func:`~.multi.centralized_ascent` and :func:`~.direct_search.direct_search`, e.g.
@@ -104,7 +107,7 @@ def plan_markov(inst: Instance | StochasticModel, robots: int, *, objective: str
             start = opts.pop("start", None)
             tour_length = opts.pop("tour_length", None)
             if start is None:
-                start = "partition" if objective == "adversarial-vertex" else "random"
+                start = "partition" if objective == "adversarial-vertex" or chains == "patrol" else "random"
             if start == "partition":
                 opts.setdefault("vertex_sets", voronoi_partition(model, robots, seed))
                 start = None
