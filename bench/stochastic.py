@@ -248,10 +248,10 @@ def _chain_stats(model: StochasticModel, pols: list[MarkovPolicy]) -> dict:
 
 
 def bench_patrol(cases: list[tuple[int, int]], robots: int, time_limit: float) -> list[dict]:
-    """Centralised (4.6.2, ``plan_markov``) under ``chains="free"`` and ``"patrol"`` (all vertices per robot, the
-    CLI's default start, and on the distributed start regions) against the distributed token ring (4.7,
-    ``persmon_robot.token_ring``, chain_search on, in-memory network of the tests) from those regions, which
-    admits patrol chains only: the same constraint.  ``time_limit`` caps each centralised ascent."""
+    """Centralised (4.6.2, ``plan_markov``) under ``chains="free"`` and ``"patrol"`` (on the Voronoi cells, the
+    CLI's default, on all vertices per robot, and on the distributed start regions) against the distributed
+    token ring (4.7, ``persmon_robot.token_ring``, chain_search on, in-memory network of the tests) from those
+    regions, which admits patrol chains only: the same constraint.  ``time_limit`` caps each centralised ascent."""
     for p in ("src/persmon_robot", "src/persmon_msgs_json", "tests/distributed"):
         if str(ROOT / p) not in sys.path:
             sys.path.insert(0, str(ROOT / p))
@@ -268,9 +268,11 @@ def bench_patrol(cases: list[tuple[int, int]], robots: int, time_limit: float) -
         team = {r: random_walk(inst, vs) for r, vs in enumerate(regions(inst, robots))}
         runs = {}
         for label, kw in (("centralised, free", {"chains": "free"}),
-                          ("centralised, patrol", {"chains": "patrol"}),
-                          ("centralised, patrol, regions", {"chains": "patrol",
-                                                            "vertex_sets": [p.vertices for p in team.values()]})):
+                          ("centralised, patrol, Voronoi cells (CLI default)", {"chains": "patrol"}),
+                          ("centralised, patrol, all vertices", {"chains": "patrol", "start": "random"}),
+                          ("centralised, patrol, distributed start regions",
+                           {"chains": "patrol", "start": "random",
+                            "vertex_sets": [p.vertices for p in team.values()]})):
             t0 = time.perf_counter()
             pols = plan_markov(inst, robots, seed=5, time_limit=time_limit, **kw)
             runs[label] = (pols, time.perf_counter() - t0)
