@@ -177,13 +177,18 @@ def latency(
 ) -> np.ndarray:
     """Exact latency L(W, v) of Definition 3.2.1 for every vertex (``inf`` if never visited).
 
-    With commensurate periods (always the case for integer or rational lengths and holds) the
-    visits of every robot over two common periods H = lcm(T_r) are merged per vertex and the
-    largest gap between a departure and the next arrival (by any robot) whose arrival falls in
-    the second period is the latency: exact, since the visit pattern repeats with period H.
-    Otherwise (irrational ratios, or an lcm over ``horizon_periods`` times the largest period)
-    the same sweep runs over ``horizon_periods`` largest periods and returns the largest gap seen,
-    a lower bound that converges to the supremum as the horizon grows.
+    "Exact" means: with a common period H = lcm(T_r) <= ``horizon_periods`` * max T_r (always
+    the case for integer or small-denominator rational lengths, holds and phases), the visits of
+    every robot over two common periods are merged per vertex and the largest gap between a
+    departure and the next arrival (by any robot) whose arrival falls in the second period is
+    the latency, up to float rounding of the event times, since the visit pattern repeats with
+    period H.  Otherwise (irrational period ratios; in floats, a rational approximation whose lcm
+    exceeds ``horizon_periods`` * max T_r) the same sweep runs over [H, 2 H) with
+    H = ``horizon_periods`` * max T_r and returns the largest gap seen there: a lower bound on
+    the supremum, not the supremum.  Tested against the reference simulation
+    (tests/core/test_latency_exact.py): equal over that window, short of the largest gap over a
+    ten times longer horizon by up to 2.2 % at 200 periods (0.01 % at 2000) on the cases there.
+    See docs/exact-latency.md.
     """
     scheds = [expand(inst, w) for w in walks]
     return latency_of_schedules(inst.n, scheds, horizon_periods=horizon_periods)
