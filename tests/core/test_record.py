@@ -119,13 +119,64 @@ def test_bases_talk_standard_messages_on_robot_topics(run):
     assert 0 <= min(stamps) and 300 < max(stamps) <= 600 + 1e-9  # stamped in simulated time (of a 600 s run)
 
 
+def raw_bag(run) -> tuple[list[dict], dict, float]:
+    """The bag read with the mcap package and hand-decoded CDR (no persmon code): the visits (each
+    message a ``visit``, or a robot's ``visits`` batch), the instance document and the last /clock."""
+    from mcap.reader import make_reader
+
+    meta = yaml.safe_load((run / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    visits, doc, clock = [], None, 0.0
+    with open(run / "bag" / meta["relative_file_paths"][0], "rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages():
+            if channel.topic == "/persmon/visits":
+                m = json.loads(cdr_string(message.data))
+                visits += [{**e, "robot": m["robot"]} for e in m["visits"]] if m.get("type") == "visits" else [m]
+            elif channel.topic == "/persmon/instance":
+                doc = json.loads(cdr_string(message.data))["document"]
+            elif channel.topic == "/clock":  # rosgraph_msgs/Clock: int32 sec, uint32 nanosec after the header
+                fmt = "<iI" if message.data[1] == 1 else ">iI"
+                sec, nsec = struct.unpack(fmt, message.data[4:12])
+                clock = max(clock, sec + nsec * 1e-9)
+    assert doc is not None and visits
+    return visits, doc, clock
+
+
 def test_evaluate_bag_equals_the_live_monitor(run):
+    """The latency table of ``evaluate-bag`` and of the live monitor (summary.json) against the
+    independent reference (tests/reference/timed_walks.gaps_of_visits: occupants counted event by
+    event in exact arithmetic) on the bag's own visits, read without persmon: per vertex the largest
+    gap, the visit counts, and the vertices over r(v) (a gap, or the time since the last departure
+    at the end of the run)."""
+    from reference import timed_walks as ref
+
     p = subprocess.run([str(EXE), "evaluate-bag", str(run / "bag")], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     got = json.loads(p.stdout)
     summary = json.loads((run / "summary.json").read_text())
+    visits, doc, clock = raw_bag(run)
+    g = ref.Graph(doc)
+    ids = [str(v) for v in g.ids]
+    by_vertex = Counter(str(v["vertex"]) for v in visits)
+    gaps = ref.gaps_of_visits([(str(v["vertex"]), v["arrive"], v["depart"]) for v in visits], since=0)
+    want = {vid: (float(max((x for _, x in gaps.get(vid, [])), default=0)) if by_vertex[vid] >= 2 else None)
+            for vid in ids}
+    assert set(want) == set(got["latency"]) == {str(v) for v in load_instance(default_instance_path()).ids}
+    for vid in ids:
+        w, e = want[vid], got["latency"][vid]
+        assert (w is None) == (e is None) and (w is None or abs(w - e) <= 1e-9), (vid, w, e)
+    assert got["visit_count"] == dict(by_vertex) and got["visits"] == len(visits)
+    end = max([clock] + [float(v["arrive"]) for v in visits])
+    last = {vid: max(float(v["depart"]) for v in visits if str(v["vertex"]) == vid) for vid in by_vertex}
+    r = dict(zip(ids, g.latency))
+    over = sorted(vid for vid in ids if r[vid] is not None and (
+        (want[vid] is not None and want[vid] > r[vid] + 1e-9) or (vid in last and end - last[vid] > r[vid] + 1e-9)))
+    assert sorted(map(str, got["violations"])) == over
+    assert max(x for x in want.values() if x is not None) == pytest.approx(got["max_latency"], abs=1e-9)
+    # measured: 112 visits, 100 gaps, vertices 0, 2 and 6 over r(v) (speed_cv 0.1 on a plan without slack)
+    assert sum(len(x) for x in gaps.values()) > 50 and over
+    # and the live monitor reported the same table
     live = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
-    assert got["latency"] == live and set(live) == {str(v) for v in load_instance(default_instance_path()).ids}
+    assert got["latency"] == live
     assert got["visits"] == summary["visits"]
     assert got["violations"] == summary["latency"]["violations"]
     assert got["max_latency"] == summary["latency"]["max_latency"]

@@ -262,3 +262,31 @@ def library_tie(inst: Any):
 
 def as_float(x: Fraction | None) -> float:
     return math.inf if x is None else float(x)
+
+
+def gaps_of_visits(visits: list[tuple[Any, Any, Any]], since: Any = None) -> dict[Any, list[tuple[Fraction, Fraction]]]:
+    """Per vertex, the gaps (arrival, length) a monitor hearing exactly these visits measures.
+
+    ``visits`` are (vertex, arrive, depart) in any order, read exactly (:func:`exact`).  As in
+    :func:`simulate`: a vertex is occupied from each arrival to its departure, events in time
+    order with arrivals before departures at equal times (a hand-over leaves no gap), and a gap
+    runs from the moment the vertex is left empty to the next arrival.  ``since``: only gaps
+    starting (the vertex left empty) at or after it.
+    """
+    events = sorted([(exact(a), 0, k, v) for k, (v, a, _) in enumerate(visits)]
+                    + [(exact(d), 1, k, v) for k, (v, _, d) in enumerate(visits)], key=lambda e: e[:3])
+    occupants: dict[Any, int] = {}
+    free_since: dict[Any, Fraction] = {}
+    gaps: dict[Any, list[tuple[Fraction, Fraction]]] = {}
+    lo = None if since is None else exact(since)
+    for t, kind, _, v in events:
+        gaps.setdefault(v, [])
+        if kind == 0:
+            if occupants.get(v, 0) == 0 and v in free_since and (lo is None or free_since[v] >= lo):
+                gaps[v].append((t, t - free_since[v]))
+            occupants[v] = occupants.get(v, 0) + 1
+        else:
+            occupants[v] -= 1
+            if occupants[v] == 0:
+                free_since[v] = t
+    return gaps
