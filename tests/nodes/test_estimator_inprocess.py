@@ -28,7 +28,8 @@ def test_estimator_publishes_params_from_reports(ros):
         Parameter("event_rate", value=0.2)]))
     status = ros.listen(topics.STATUS, qos=stream_qos())
     ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
-    ros.publisher(topics.PLAN, latched_qos()).publish(wrap(markov_to_plan(inst, region_policies(inst, 2))))
+    # the plan has the 3 robots of the record (visits of a robot no plan has are refused)
+    ros.publisher(topics.PLAN, latched_qos()).publish(wrap(markov_to_plan(inst, region_policies(inst, 3))))
     assert ros.spin_until(lambda: est.tracker is not None)
     # a record made offline: 3 robots hopping at random, psi x5 at vertex 0, what their sensors saw
     rng = np.random.default_rng(1)

@@ -28,10 +28,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
-from persmon_msgs_json import DetectionReport, Status, Token, TruthEvent, TruthEvents, Visit, topics
+from persmon_msgs_json import DetectionReport, Status, Token, TruthEvent, TruthEvents, Visit, Visits, topics
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_planner.instance import instance_to_dict
-from persmon_planner.nodes.common import guard
+from persmon_planner.message_checks import LEAD, horizon
+from persmon_planner.nodes.common import guard, now_s
 from persmon_planner.nodes.estimator_node import EstimatorNode
 from persmon_planner.nodes.monitor_node import MonitorNode
 from persmon_planner.nodes.planner_node import PlannerNode
@@ -46,20 +47,22 @@ SETTINGS = settings(max_examples=30, deadline=None, derandomize=True,
 
 
 # ----------------------------------------------------------------------------- node state
-def fingerprint(obj: Any, depth: int = 0) -> Any:
-    """A comparable image of an object's data (ROS handles reduced to their type)."""
-    if depth > 14:
-        return "..."
+def fingerprint(obj: Any, path: frozenset[int] = frozenset()) -> Any:
+    """A comparable image of an object's data (ROS handles reduced to their type), to any depth; an
+    object met again inside itself (a cycle) is marked, not followed."""
     if obj is None or isinstance(obj, (bool, int, float, str, bytes)):
         return ("nan",) if isinstance(obj, float) and obj != obj else obj
+    if id(obj) in path:
+        return ("cycle", type(obj).__name__)
+    depth = path | {id(obj)}
     if isinstance(obj, np.ndarray):
         return ("nd", obj.shape, obj.dtype.str, hashlib.sha1(np.ascontiguousarray(obj).tobytes()).hexdigest())
     if isinstance(obj, np.generic):
         return fingerprint(obj.item(), depth)
     if isinstance(obj, dict):
-        return ("dict", tuple((repr(k), fingerprint(v, depth + 1)) for k, v in obj.items()))
+        return ("dict", tuple((repr(k), fingerprint(v, depth)) for k, v in obj.items()))
     if isinstance(obj, (list, tuple)) or type(obj).__name__ == "deque":
-        return (type(obj).__name__, tuple(fingerprint(v, depth + 1) for v in obj))
+        return (type(obj).__name__, tuple(fingerprint(v, depth) for v in obj))
     if isinstance(obj, (set, frozenset)):
         return ("set", tuple(sorted(repr(v) for v in obj)))
     if isinstance(obj, Node):  # a node another object refers to (e.g. the monitor's MonitorLiveness): a handle
@@ -70,7 +73,7 @@ def fingerprint(obj: Any, depth: int = 0) -> Any:
     if mod.startswith("persmon") and hasattr(obj, "__dict__"):
         cached = _cached(type(obj))  # lazily computed, derived values: filling them in is no change
         return (type(obj).__name__, fingerprint({k: v for k, v in vars(obj).items()
-                                                 if not k.startswith("__") and k not in cached}, depth + 1))
+                                                 if not k.startswith("__") and k not in cached}, depth))
     if hasattr(obj, "bit_generator"):  # numpy Generator: its state
         return ("rng", repr(obj.bit_generator.state))
     return type(obj).__name__
@@ -104,6 +107,34 @@ def feed_and_check(node, topic: str, text: str) -> str:
         assert node_state(node) == fp, f"{node.get_name()} changed state on a refused message: {text[:300]}"
         return "refused"
     return "accepted"
+
+
+def assert_sane(who: str, node, doc: str) -> None:
+    """What an accepted document may leave in a node (persmon_planner.message_checks): every time it
+    keeps within the run's horizon, every vertex one of the instance's, every robot one of the plan's."""
+    limit = horizon(now_s(node), 0.0) + 1e-9
+    why = f"{who} kept an absurd value from an accepted document: {doc[:300]}"
+    if who == "monitor":
+        tr = node.tracker
+        limit = horizon(now_s(node), node.plan.start_time if node.plan is not None else 0.0)
+        assert all(0 <= t <= limit for t in tr.arrive + tr.depart), why
+        assert all(0 <= v < node.inst.n for v in tr.vertex), why
+        robots = {r["robot"] for p in node.plans for r in p["robots"]}
+        assert set(tr.robot) <= robots, why
+        assert all(e["time"] <= limit for e in node.status_log), why
+        assert node.plan is None or node.plan.start_time <= limit, why
+    elif who == "robot":
+        limit = horizon(now_s(node), max([sg[0] for sg in node.segments], default=0.0))
+        assert all(sg[0] <= limit for sg in node.segments), why
+        assert all(t <= limit for t in node.beats.values()), why
+        assert set(node.beats) <= node.run_robots | {node.robot_id}, why
+    elif who == "planner":
+        assert node.plan.start_time <= limit, why
+    elif who in ("world", "attacker"):
+        seen = node.visits if who == "world" else node.seen
+        assert all(0 <= v < node.inst.n and t <= limit for v, t in seen), why
+    elif who == "estimator":
+        assert all(t <= limit for t in node.arr), why
 
 
 # ----------------------------------------------------------------------------- a patrol's messages
@@ -289,6 +320,8 @@ def test_every_subscription_survives_any_document(team, who, topic):
     @given(doc=hostile(team.templates(topic)))
     def run(doc):
         outcomes.append(feed_and_check(node, topic, doc))
+        if outcomes[-1] == "accepted":
+            assert_sane(who, node, doc)
 
     run()
     assert "refused" in outcomes  # the generator does reach the refusals
@@ -342,3 +375,49 @@ def test_bad_numbers_inside_status_data_are_refused_by_the_handlers(team):
     with pytest.raises(MessageError, match="must be > 0"):
         number(0, "data.s", minimum=0.0, positive=True)
     assert number(3, "data.x", minimum=0.0) == 3.0
+
+
+def test_absurd_documents_are_refused_naming_the_field(team):
+    """Documents the schema lets through but no run can produce: refused (logged and dropped), the
+    reason naming the field, the node's state unchanged; their sane twins are accepted."""
+    ids = team.inst.ids
+    far = 1e308
+    v = team.visit_doc
+    cases = [
+        (team.monitor, topics.VISITS, {**v, "arrive": far, "depart": far}, "arrive"),
+        (team.monitor, topics.VISITS, {**v, "depart": 3 * LEAD}, "depart"),
+        (team.monitor, topics.VISITS, {**v, "robot": 99}, "robot"),
+        (team.monitor, topics.VISITS, {**v, "vertex": "ghost"}, "ghost"),
+        (team.monitor, topics.VISITS, Visits(robot=0, visits=[
+            Visit(vertex=ids[1], arrive=3.0, depart=4.0), Visit(vertex=ids[2], arrive=5.0, depart=far)]).to_dict(),
+         "visits[1].depart"),
+        (team.monitor, topics.PLAN, {**team.plan_doc, "start_time": far}, "start_time"),
+        (team.monitor, topics.STATUS, Status(event="alive", time=far, data={"robot": 0}).to_dict(), "time"),
+        (team.monitor, topics.STATUS, Status(event="alive", time=5.0, data={"robot": 99}).to_dict(), "data.robot"),
+        (team.monitor, topics.DETECTION_REPORTS, {**team.report_doc, "time": far}, "time"),
+        (team.monitor, topics.DETECTION_REPORTS, {**team.report_doc, "robot": 99}, "robot"),
+        (team.monitor, topics.TRUTH_EVENTS, {**team.truth_doc, "time": far}, "time"),
+        (team.planner, topics.STATUS, Status(event="replan", time=5.0, data={"robots": [0], "start_time": 1e14})
+         .to_dict(), "data.start_time"),
+        (team.planner, topics.STATUS, Status(event="alive", time=5.0, data={"robot": 99}).to_dict(), "data.robot"),
+        (team.robot, topics.PLAN, {**team.plan_doc, "plan_id": 777, "start_time": far}, "start_time"),
+        (team.robot, topics.sensed(0), {**team.report_doc, "time": far}, "time"),
+        (team.world, topics.VISITS, {**v, "arrive": far, "depart": far}, "arrive"),
+        (team.estimator, topics.VISITS, {**v, "robot": 99}, "robot"),
+        (team.attacker, topics.VISITS, {**v, "depart": far}, "depart"),
+    ]
+    if any(s.topic_name == topics.STATUS for s in team.robot.subscriptions):
+        cases += [(team.robot, topics.STATUS, Status(event="alive", time=far, data={"robot": 1}).to_dict(), "time"),
+                  (team.robot, topics.STATUS, Status(event="alive", time=5.0, data={"robot": 99}).to_dict(),
+                   "data.robot")]
+    for node, topic, doc, field in cases:
+        assert feed_and_check(node, topic, json.dumps(doc)) == "refused", (node.get_name(), topic, doc)
+        assert field in guard(node).last_refusal, (field, guard(node).last_refusal)
+    # the same documents with sane values go through
+    sane = [(team.monitor, topics.VISITS, {**v, "arrive": 10.0, "depart": 12.0}),
+            (team.monitor, topics.DETECTION_REPORTS, team.report_doc),
+            (team.planner, topics.STATUS, Status(event="alive", time=5.0, data={"robot": 0}).to_dict()),
+            (team.world, topics.VISITS, v), (team.estimator, topics.VISITS, v), (team.attacker, topics.VISITS, v)]
+    for node, topic, doc in sane:
+        assert feed_and_check(node, topic, json.dumps(doc)) == "accepted", (node.get_name(), topic, doc,
+                                                                         guard(node).last_refusal)

@@ -22,6 +22,7 @@ from persmon_msgs_json import DetectionReport, MessageError, Plan, Status, Token
 from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
+from persmon_planner.message_checks import check_robot, check_time, horizon
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time, wrap_for
 from persmon_planner.nodes.liveness_ros import DEFAULT_LEASE, ProgressPublisher
 from persmon_planner.plans import plan_to_chains, plan_to_walks
@@ -90,6 +91,7 @@ class RobotNode(Node):
         self.duration_scale: np.ndarray | None = None
         self.pending_plan: Plan | None = None
         self.segments: list[tuple[float, Any, int]] = []  # (start, motion or None, plan_id)
+        self.run_robots: set[int] = set()  # the robots of every plan taken (heartbeats of others are refused)
         self.t_done = 0.0
         self.sent = 0
         self.outbox: deque[tuple[String, float, int]] = deque()  # (message, its first arrival, visits in it)
@@ -149,6 +151,7 @@ class RobotNode(Node):
         """What this robot's sensor detected: forwarded (signed) to the team on /persmon/detection_reports."""
         if rep.robot != self.robot_id:
             raise MessageError(f"robot: a report of robot {rep.robot} on robot {self.robot_id}'s sensor topic")
+        check_time(rep.time, "time", self.time_limit())
         if self.silent():
             return
         self.report_box.append(rep)
@@ -166,6 +169,7 @@ class RobotNode(Node):
         walk's start, shifted by its phase).  A later plan is joined physically: the robot
         finishes its current edge, travels to the new walk and falls in step (JoinedMotion).
         """
+        check_time(plan.start_time, "start_time", self.time_limit())
         if self.inst is None:
             self.pending_plan = plan
             return
@@ -194,6 +198,7 @@ class RobotNode(Node):
             motion = JoinedMotion(self.inst, w, a, walk=walk, start=plan.start_time, chain=chain, seed=seed)
             start = a
         self.segments = [sg for sg in self.segments if sg[0] < start] + [(start, motion, plan.plan_id)]
+        self.run_robots |= {r.robot for r in plan.robots}
         if self.base is not None:
             self.base.on_plan(start, motion if isinstance(motion, WalkMotion) else None)
         self.get_logger().info(f"robot {self.robot_id}: plan {plan.plan_id} from t={start:g}")
@@ -231,7 +236,8 @@ class RobotNode(Node):
     def on_status(self, st: Status) -> None:
         """Heartbeats tell the agent who is alive; new parameters (psi, duration scales) restart it."""
         if st.event == "alive" and isinstance(st.data.get("robot"), int):
-            self.beats[st.data["robot"]] = st.time
+            check_time(st.time, "time", self.time_limit())
+            self.beats[check_robot(st.data["robot"], self.run_robots, "data.robot")] = st.time
         elif st.event == "params" and isinstance(st.data.get("psi"), dict) and self.agent is not None:
             from persmon_planner.online import with_arrivals, with_duration_scales
 
@@ -254,6 +260,10 @@ class RobotNode(Node):
             self.agent.model = as_model(self.inst)
             self.get_logger().info(f"robot {self.robot_id}: new arrival estimates; local moves resume")
             self.send_tokens(self.agent.restart(now_s(self)))
+
+    def time_limit(self) -> float:
+        """The latest time a message may carry here (persmon_planner.message_checks.horizon)."""
+        return horizon(now_s(self), max([s for s, _, _ in self.segments], default=0.0))
 
     def silent(self) -> bool:
         return bool(self.fail_at) and now_s(self) >= self.fail_at

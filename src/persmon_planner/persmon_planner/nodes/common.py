@@ -73,6 +73,7 @@ class InputGuard:
                                    f"(HMAC-SHA256, {key_file})")
         self.counts: dict[str, dict[str, int]] = {}
         self.last_error = ""  # the traceback of the last ``errors`` entry (for tests and reports)
+        self.last_refusal = ""  # why the last message was refused (it names the field)
 
     def count(self, topic: str, what: str) -> None:
         c = self.counts.setdefault(topic, {"accepted": 0, "refused": 0, "errors": 0})
@@ -126,6 +127,38 @@ def publish_json(node: Node, pub, msg: Message) -> None:
     pub.publish(guard(node).wrap(pub.topic_name, msg))
 
 
+def plan_robots(node: Node) -> set[int]:
+    """The robots of every plan ``node`` has held so far (``node.plan``, remembered across re-plans, so a
+    robot dropped after a loss and back again is still one of the run's); empty before any plan."""
+    seen: set[int] = getattr(node, "_persmon_plan_robots", set())
+    plan = getattr(node, "plan", None)
+    if plan is not None and hasattr(plan, "robots"):
+        seen |= {r.robot for r in plan.robots}
+    node._persmon_plan_robots = seen  # type: ignore[attr-defined]
+    return seen
+
+
+def check_visits(node: Node, vs: list[Visit], inst=None, robots: set[int] | None = None) -> None:
+    """Refuse (MessageError naming the entry and field) visits dated past the run's horizon
+    (persmon_planner.message_checks), of a robot no plan has (``robots``), or, with ``inst``, at a
+    vertex the instance lacks; before any of them is handled."""
+    from ..message_checks import check_robot, check_time, horizon
+
+    plan = getattr(node, "plan", None)
+    limit = horizon(now_s(node), getattr(plan, "start_time", 0.0) if plan is not None else 0.0)
+    many = len(vs) > 1
+    for k, v in enumerate(vs):
+        at = f"visits[{k}]." if many else ""
+        check_time(v.arrive, f"{at}arrive", limit)
+        check_time(v.depart, f"{at}depart", limit)
+        check_robot(v.robot, robots, f"{at}robot")
+        if inst is not None:
+            try:
+                inst.idx(v.vertex)
+            except InstanceError as exc:
+                raise MessageError(f"{at}vertex: {exc}") from None
+
+
 def each_visit(node: Node, on_visit: Callable[[Visit], None]) -> Callable[[Visit | Visits], None]:
     """A callback for ``(Visit, Visits)`` on /persmon/visits that hands ``on_visit`` each visit in order.
     A batch with a vertex the node's instance (``node.inst``) lacks is refused whole (MessageError
@@ -133,12 +166,7 @@ def each_visit(node: Node, on_visit: Callable[[Visit], None]) -> Callable[[Visit
     def cb(msg: Visit | Visits) -> None:
         vs = visit_list(msg)
         inst = getattr(node, "inst", None)
-        if inst is not None and len(vs) > 1:
-            for k, v in enumerate(vs):
-                try:
-                    inst.idx(v.vertex)
-                except InstanceError as exc:
-                    raise MessageError(f"visits[{k}].vertex: {exc}") from None
+        check_visits(node, vs, inst if len(vs) > 1 else None, plan_robots(node))
         for v in vs:
             on_visit(v)
     return cb
@@ -226,6 +254,7 @@ def subscribe_json(node: Node, cls: type[M] | tuple[type[M], ...], topic: str, c
             return
         except MessageError as exc:
             g.count(topic, "refused")
+            g.last_refusal = str(exc)
             warn(f"dropped malformed {name} message on {topic}: {exc}")
             return
         except Exception as exc:  # noqa: BLE001 - the parser raises only MessageError; anything else is a bug
@@ -238,6 +267,7 @@ def subscribe_json(node: Node, cls: type[M] | tuple[type[M], ...], topic: str, c
             callback(parsed)
         except (MessageError, InstanceError) as exc:
             g.count(topic, "refused")
+            g.last_refusal = str(exc)
             warn(f"dropped {name} message on {topic}: {str(exc)[:300]}")
             return
         except Exception as exc:  # noqa: BLE001 - a node must survive any input; but this is a bug

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from persmon_msgs_json import Detection, DetectionReport, MessageError, TruthEvents, Visit, Visits
+from persmon_msgs_json import Detection, DetectionReport, MessageError, TruthEvents, Visit, Visits, visit_list
 
 from .. import measurement as ms
 from ..instance import InstanceError
+from ..message_checks import check_robot, check_time, horizon
+from .common import check_visits, now_s, plan_robots
 
 
 class MonitorInputs:
@@ -30,6 +32,7 @@ class MonitorInputs:
     attack_results: list[dict[str, Any]]
 
     def on_visit(self, v: Visit) -> None:
+        check_visits(self, [v], None, plan_robots(self))  # times within the horizon, a robot of the plan
         if self.inst is None or self.tracker is None:
             if len(self.early) >= 100_000:
                 raise MessageError("visit: more than 100000 visits before the instance; dropped")
@@ -47,6 +50,7 @@ class MonitorInputs:
         vs = msg.visits
         if not vs:
             return
+        check_visits(self, visit_list(msg), None, plan_robots(self))  # every entry before any is recorded
         if self.inst is None or self.tracker is None:
             if len(self.early) + len(vs) > 100_000:
                 raise MessageError("visits: more than 100000 visits before the instance; dropped")
@@ -65,15 +69,27 @@ class MonitorInputs:
     def on_report(self, r: DetectionReport) -> None:
         """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""
         self.need_instance("detection_report")
+        check_time(r.time, "time", self.time_limit())
+        check_robot(r.robot, plan_robots(self), "robot")
         self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.events)
 
     def on_truth(self, msg: TruthEvents) -> None:
         """The simulated world's ground truth (evaluation only): every event, detected or not."""
         self.need_instance("truth_events")
+        limit = self.time_limit()
+        check_time(msg.since, "since", limit)
+        check_time(msg.time, "time", limit)
+        for k, e in enumerate(msg.events):
+            check_time(e.start, f"events[{k}].start", limit)
         evs = [(e.id, self.inst.idx(e.vertex), e.start, e.duration) for e in msg.events]  # raises before a change
         if msg.psi or msg.duration_scale:  # the objective is then evaluated under the truth
             self.truth_inst = ms.believed_instance(self.inst, {"psi": msg.psi, "duration_scale": msg.duration_scale})
         self.ledger.add_truth(msg.since, msg.time, msg.rate, evs)
+
+    def time_limit(self) -> float:
+        """The latest time a message may carry here (persmon_planner.message_checks.horizon)."""
+        plan = getattr(self, "plan", None)
+        return horizon(now_s(self), plan.start_time if plan is not None else 0.0)
 
     def need_instance(self, what: str) -> None:
         if self.ledger is None:

@@ -24,6 +24,7 @@ from persmon_msgs_json import (
     Detection,
     DetectionReport,
     LatencyReport,
+    MessageError,
     Plan,
     Status,
     Token,
@@ -37,7 +38,8 @@ from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from .. import measurement as ms
 from ..detections import DetectionLedger
-from ..instance import instance_from_dict
+from ..instance import InstanceError, instance_from_dict
+from ..message_checks import check_robot, check_time
 from ..monitoring import LatencyTracker, expected_gaps
 from ..stochastic.model import check_team_view
 from .common import (
@@ -45,6 +47,7 @@ from .common import (
     guard,
     log_at_shutdown,
     now_s,
+    plan_robots,
     publish_json,
     spin_node,
     subscribe_json,
@@ -121,7 +124,7 @@ class MonitorNode(MonitorInputs, Node):
         inst = instance_from_dict(msg.document)
         inst.require_connected()  # InstanceError (logged and dropped) before any state changes
         if self.plan is not None:
-            expected_gaps(inst, self.plan)  # the plan in force must fit the new instance
+            self.check_plan(inst, self.plan)  # the plan in force must fit the new instance (Markov: its model too)
         self.inst = self.believed = inst
         self.tracker = LatencyTracker(inst.n)
         if self.ledger is None or self.ledger.inst.n != inst.n:
@@ -130,27 +133,47 @@ class MonitorNode(MonitorInputs, Node):
         if self.plan is not None:
             self.on_plan(self.plan)
         early, self.early = self.early, []
-        for v in early:
-            self.on_visit(v)
+        for v in early:  # the instance is taken: a buffered visit it refuses is dropped alone
+            try:
+                self.on_visit(v)
+            except (MessageError, InstanceError) as exc:
+                self.get_logger().warning(f"monitor: dropped a visit received before the instance: {exc}")
 
     def on_plan(self, plan: Plan) -> None:
-        if self.inst is not None:
-            expected_gaps(self.inst, plan)  # MessageError on a vertex or edge the instance lacks, before any change
+        check_time(plan.start_time, "start_time", self.time_limit())
+        # everything that can refuse the plan (MessageError / InstanceError) before any state changes
+        checked = None if self.inst is None else self.check_plan(self.inst, plan)
         if self.plan is not plan:
             self.plans.append(plan.to_dict())
             self.get_logger().info(f"monitor: plan {plan.plan_id} ({plan.kind}, {len(plan.robots)} robots)")
         self.plan = plan
-        if self.inst is None:
+        if checked is None:
             return
-        self.watch_plan(plan)
+        gaps, predicted = checked
+        self.live.set_plan(gaps, max(now_s(self), plan.start_time))
+        if plan.plan_id > 0:
+            self.recovery = ms.recovery_record(self.inst, plan)
         if plan.kind == "markov":
             self.view.start(self.inst, plan)
-            self.predicted = ms.predicted_objective(self.inst, plan)
+            self.predicted = predicted
             if not self.markov and not self.ledger.has_truth:
                 self.ledger.start = max(plan.start_time, now_s(self))
             self.markov = True
 
+    @staticmethod
+    def check_plan(inst, plan: Plan) -> tuple[Any, dict[str, Any] | None]:
+        """The plan's expected gaps and (Markov) predicted objective on ``inst``: raises on a vertex, edge,
+        chain or duration the instance cannot give it, before the monitor changes anything."""
+        gaps = expected_gaps(inst, plan)
+        if plan.kind != "markov":
+            return gaps, None
+        return gaps, ms.predicted_objective(inst, plan)
+
     def on_status(self, st: Status) -> None:
+        if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected", "params", "alive"):
+            check_time(st.time, "time", self.time_limit())  # what the monitor keeps or acts on
+        if st.event == "alive" and isinstance(st.data.get("robot"), int):
+            check_robot(st.data["robot"], plan_robots(self), "data.robot")
         if st.event in ("stalled", "base_moving", "bad_odom", "base_goal_rejected"):  # motion:=base robots
             self.status_log.append({"event": st.event, "time": st.time, **st.data})
         elif st.event == "params" and isinstance(st.data.get("psi"), dict) and self.inst is not None:
@@ -171,11 +194,6 @@ class MonitorNode(MonitorInputs, Node):
         rec = self.view.adopt(team, self.truth_inst or self.believed, now_s(self))
         if rec is not None:
             self.emit("objective", rec["time"], **{k: v for k, v in rec.items() if k not in ("time", "chains")})
-
-    def watch_plan(self, plan: Plan) -> None:
-        self.live.set_plan(expected_gaps(self.inst, plan), max(now_s(self), plan.start_time))
-        if plan.plan_id > 0:
-            self.recovery = ms.recovery_record(self.inst, plan)
 
     def emit(self, event: str, now: float, **data: Any) -> None:
         now = self.last_emit = max(now, self.last_emit)  # reported times never run backwards

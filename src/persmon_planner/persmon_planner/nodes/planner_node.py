@@ -16,8 +16,9 @@ from persmon_msgs_json import MessageError, Plan, Status, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 
 from ..instance import InstanceError, instance_to_dict, load_instance
+from ..message_checks import check_robot, check_time, horizon
 from ..scenario import default_instance_path
-from .common import guard, now_s, publish_json, spin_node, subscribe_json, use_sim_time
+from .common import guard, now_s, plan_robots, publish_json, spin_node, subscribe_json, use_sim_time
 
 
 class PlannerNode(Node):
@@ -147,6 +148,8 @@ class PlannerNode(Node):
         Heartbeats (``alive``) of the current plan that carry the robot's agreed chain (distributed
         local moves) are kept, so a re-plan starts from the chains the robots actually agreed on."""
         if st.event == "alive":
+            if isinstance(st.data.get("robot"), int) and self.plan is not None:
+                check_robot(st.data["robot"], plan_robots(self), "data.robot")
             self.note_agreed(st.data)
             return
         if st.event != "replan" or self.inst is None:
@@ -160,7 +163,9 @@ class PlannerNode(Node):
         start = st.data.get("start_time", now_s(self))
         if isinstance(start, bool) or not isinstance(start, (int, float)) or not 0 <= start < 1e15:
             raise MessageError(f"data.start_time: expected a simulated time >= 0, got {str(start)[:40]}")
-        start = float(start)
+        limit = horizon(now_s(self), self.plan.start_time if self.plan is not None else 0.0)
+        start = check_time(float(start), "data.start_time", limit)
+        check_time(st.time, "time", limit)
         if self.plan is not None and sorted(r.robot for r in self.plan.robots) == sorted(ids):
             return  # nothing changed (e.g. a duplicate request)
         self.get_logger().info(f"re-planning for robots {sorted(ids)} from t={start:g} ({st.data.get('reason', '')})")
