@@ -40,11 +40,16 @@ demo: $(VENV)/.pkgs
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 1 ))} $(BIN)/persmon demo $(DEMO_ARGS)
 
 ## test: every test (library, nodes in-process and as processes, colcon build);
-## TESTS=... runs a subset, PYTEST_ARGS=... adds pytest options
+## TESTS=... runs a subset, PYTEST_ARGS=... adds pytest options, TEST_JOBS=N runs N pytest-xdist
+## workers (0: no xdist). Each test holds its own ROS domain (tests/conftest.py), so workers do not
+## hear each other; tests marked xdist_group run one after another on one worker (--dist loadgroup).
 TESTS ?= tests src/persmon_msgs_json/test src/persmon_planner/test src/persmon_robot/test
+TEST_JOBS ?= 4
 test: $(VENV)/.pkgs $(VENV)/.dev
 	mkdir -p out
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 101 ))} $(BIN)/python -m pytest $(TESTS) $(PYTEST_ARGS)
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 101 ))} $(BIN)/python -m pytest \
+	  $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgroup) $(TESTS) $(PYTEST_ARGS); \
+	  rc=$$?; echo $$rc > out/pytest.rc; exit $$rc
 
 ## docs: the documentation site (MkDocs) in out/site; fails on any warning (as CI runs it)
 docs: $(VENV)/.pkgs $(VENV)/.dev

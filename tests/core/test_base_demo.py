@@ -46,7 +46,8 @@ def test_base_demo_runs_end_to_end(tmp_path):
 def _violations(out: Path, *extra: str) -> tuple[int, int]:
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--motion", "base", "--speed-cv", "0.2", "--duration", "1200",
-                        "--speed", "60", "--out", str(out), "--timeout", "200", *extra],
+                        "--speed", "60", "--pace", "lockstep", "--window", "5", "--out", str(out),
+                        "--timeout", "240", *extra],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     m = re.search(r"base motion: (\d+) of (\d+) gaps", p.stdout)
@@ -62,7 +63,9 @@ def test_risk_plan_has_fewer_violations_on_the_same_noisy_bases(tmp_path):
     the risk plan, so ``plain > risk`` fails by chance with probability below 1e-3.  (Once in CI the
     risk run had 17 of 70: a base's odometry came a few wall s late on the loaded machine and the
     monitor dropped its robot from the plan; robots now report progress from their base's
-    odometry, tests/core/test_schedule_keeper_liveness.py.)"""
+    odometry, tests/core/test_schedule_keeper_liveness.py.)  The clock is lockstep (window 5 sim s):
+    a robot waiting for its base's late odometry holds time back instead of falling behind, so neither
+    run depends on how loaded the machine is (the base reports each arrival at its exact time)."""
     plain, n_plain = _violations(tmp_path / "plain")
     risk, n_risk = _violations(tmp_path / "risk", "--risk", "0.05")
     print(f"exact-travel plan: {plain} of {n_plain} gaps over r(v); --risk 0.05: {risk} of {n_risk}")

@@ -14,6 +14,7 @@ sys.path.insert(0, str(SCRIPT.parent))
 from netns_patrol import SKIP, unavailable  # noqa: E402
 
 
+@pytest.mark.xdist_group("machine")  # host network namespaces and links: one such test at a time
 def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
     why = unavailable()
     if why:

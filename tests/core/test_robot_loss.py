@@ -16,12 +16,21 @@ from persmon_planner.monitoring import expected_gaps
 from persmon_planner.scenario import default_instance_path
 
 
+WINDOW = 10.0  # lockstep window of the killed-robot run (sim s)
+
+
 def test_killed_robot_is_detected_and_the_patrol_recovers(tmp_path):
+    """A lockstep clock (window W) makes the detection bound independent of the machine's load: until the
+    monitor declares robot 2 lost it counts the robot's visits as not yet held, so the progress it reports
+    (and with it the clock) stays within W of robot 2's last processed time P; the robot's last visit
+    arrived after P - g (g: its longest gap between arrivals), so lost.time - last_visit < g + W however
+    long the 2 wall s lease takes to expire on a stalled machine (a free clock at 50x turned each wall
+    second of stall into 50 sim s)."""
     out = tmp_path / "lose"
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--algorithm", "tsp-spacing", "--duration", "1500", "--speed", "50",
-                        "--lose-robot", "2",
-                        "--lose-at", "150", "--out", str(out), "--timeout", "200"],
+                        "--pace", "lockstep", "--window", str(WINDOW), "--lose-robot", "2",
+                        "--lose-at", "150", "--out", str(out), "--timeout", "240"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "killed robot 2" in p.stdout
@@ -30,8 +39,10 @@ def test_killed_robot_is_detected_and_the_patrol_recovers(tmp_path):
     first = Plan.from_json(s["plans"][0])
     lost = [e for e in s["status"] if e["event"] == "robot_lost"]
     assert [e["robot"] for e in lost] == [2], s["status"]
-    limit = 2 * expected_gaps(inst, first)[2] + float(inst.distance.max()) + 5.0
-    assert lost[0]["time"] - lost[0]["last_visit"] <= limit + 5.0  # + one monitor tick at 50x
+    g = expected_gaps(inst, first)[2]
+    assert lost[0]["reason"].startswith("liveliness lease expired"), lost  # the kill, not a visit timeout
+    assert lost[0]["time"] - lost[0]["last_visit"] < g + WINDOW, (lost, g)
+    assert g + WINDOW < 2 * g + float(inst.distance.max()) + 5.0  # well within the visit-timeout limit
     replans = [e for e in s["status"] if e["event"] == "replan"]
     assert replans and replans[0]["robots"] == [0, 1]
     new = Plan.from_json(s["plans"][-1])

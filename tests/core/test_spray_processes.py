@@ -13,6 +13,8 @@ While the demo runs, this test publishes on every persmon topic what broke the n
 messages that are unsigned, signed with the wrong key, or replays of the team's own visits.  The
 team must keep patrolling with exact latencies: every node alive to the end, the monitor's
 observed maximum latency equal to the exact evaluation of the plan at every vertex, no error.
+The clock is lockstep (window 10 sim s): a node the spray (or a loaded machine) slows down holds
+time back instead of falling behind it, so "no loss" does not depend on how busy the machine is.
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     key = write_key(tmp_path / "team.key")
     out = tmp_path / "demo"
     exe = Path(sys.executable).parent / "persmon"
-    demo = subprocess.Popen([str(exe), "demo", "--team-key", str(key), "--speed", "40", "--out", str(out),
+    demo = subprocess.Popen([str(exe), "demo", "--team-key", str(key), "--speed", "40", "--pace", "lockstep",
+                             "--window", "10", "--out", str(out),
                              "--timeout", "300"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=dict(os.environ))
     inst = load_instance(default_instance_path())

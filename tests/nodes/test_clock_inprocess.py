@@ -38,48 +38,102 @@ def test_clock_runs_from_start_and_exits_at_stop_at(ros):
 def test_lockstep_clock_never_runs_a_window_past_the_slowest_reporter_and_sends_still_time_rarely(ros):
     """pace lockstep at full speed (speed 0): every /clock value is at most ``window`` past the progress
     reported before it; while the reporter stands still, time stands still and is re-sent only at the
-    keepalive (not at ``rate``); time never runs backwards and ends at stop_at."""
+    keepalive (not at ``rate``); time never runs backwards and ends at stop_at.
+
+    Load-independent: the re-sends are timed where the clock sends them (not when this executor gets
+    round to delivering them), and the reporter resumes only after ``hold_wall`` s *and* two re-sends
+    of the held time (an explicit progress condition instead of a wall window to count in)."""
     from persmon_msgs_json import Status
     from persmon_planner.nodes.common import wrap_for
     from persmon_planner.nodes.liveness_ros import progress_qos
 
-    window, hold_at, hold_wall = 100.0, 300.0, 1.5
+    window, hold_at, hold_wall, rate = 100.0, 300.0, 1.5, 100.0
     pub = ros.driver.create_publisher(__import__("std_msgs.msg", fromlist=["String"]).String,
                                       "/persmon/progress/fake", progress_qos())
-    state = {"progress": 0.0, "held_since": None}
+    state = {"progress": 0.0, "held_since": None, "released": False}
     log: list[tuple[float, float, float]] = []  # (wall, clock value, progress reported before it)
+    sends: list[tuple[float, float]] = []  # (wall, value) of every /clock the node sent
 
     def report(t: float) -> None:
         state["progress"] = t
         pub.publish(wrap_for(ros.driver, "/persmon/progress/fake", Status(event="progress", time=t, data={})))
+
+    def holding() -> bool:  # stalled: from hold_at until hold_wall s passed and the held time was re-sent twice
+        if state["held_since"] is None or state["released"]:
+            return False
+        resends = sum(v == log[-1][1] for _, v in sends) - 1
+        state["released"] = time.monotonic() - state["held_since"] > hold_wall and resends >= 2
+        return not state["released"]
 
     def on_clock(m) -> None:
         t = m.clock.sec + m.clock.nanosec * 1e-9
         log.append((time.monotonic(), t, state["progress"]))
         if t >= hold_at and state["held_since"] is None:
             state["held_since"] = time.monotonic()  # the reporter stalls here for hold_wall s
-        if state["held_since"] is None or time.monotonic() - state["held_since"] > hold_wall:
+        if not holding():
             report(t)
 
     ros.driver.create_subscription(Clock, "/clock", on_clock, 100)
     report(0.0)
     node = ros.add(ClockNode(context=ros.context, parameter_overrides=[
         Parameter("pace", value="lockstep"), Parameter("speed", value=0.0), Parameter("window", value=window),
-        Parameter("rate", value=100.0), Parameter("participants", value=1), Parameter("stop_at", value=2000.0),
+        Parameter("rate", value=rate), Parameter("participants", value=1), Parameter("stop_at", value=2000.0),
         Parameter("drain_timeout", value=5.0)]))
+    send = node.publish
+    node.publish = lambda t: (sends.append((time.monotonic(), t)), send(t))[1]
     t0 = time.monotonic()
     with pytest.raises(SystemExit):
         while time.monotonic() - t0 < 60:
             ros.executor.spin_once(timeout_sec=0.005)
-            if state["held_since"] is not None and time.monotonic() - state["held_since"] > hold_wall \
-                    and state["progress"] < log[-1][1]:
+            if state["held_since"] is not None and not holding() and state["progress"] < log[-1][1]:
                 report(log[-1][1])  # the reporter resumes and catches up with the clock
     assert node.done and log and log[-1][1] == 2000.0
     values = [t for _, t, _ in log]
     assert all(b >= a for a, b in zip(values, values[1:]))
     assert all(t <= p + window + 1e-9 for _, t, p in log), [x for x in log if x[1] > x[2] + window][:3]
+    # time stood still at most a window past the stalled reporter, as one value
     held = [t for w, t, _ in log if state["held_since"] + 0.1 <= w <= state["held_since"] + hold_wall - 0.1]
-    # time stood still at most a window past the stalled reporter; at rate 100 Hz the 1.3 s would be 130
-    # messages, the keepalive (0.5 s) re-sends it 2 or 3 times (late joiners hear it)
     assert held and len(set(held)) == 1 and held[0] <= hold_at + window, held
-    assert 2 <= len(held) <= 4, len(held)
+    # while it stood still the clock re-sent it at the keepalive, never at `rate`: consecutive sends of the
+    # held value are >= keepalive apart (at 100 Hz they would be 0.01 s), and it was re-sent (late joiners)
+    walls = [w for w, v in sends if v == held[0]]
+    gaps = [b - a for a, b in zip(walls, walls[1:])]
+    assert len(walls) >= 3 and min(gaps) >= node.keepalive - 1e-3, gaps
+    assert len(walls) <= (walls[-1] - walls[0]) / node.keepalive + 1, (len(walls), walls[-1] - walls[0])
+
+
+def test_lockstep_clock_goes_on_when_a_participant_is_lost_after_the_start(ros):
+    """``participants`` gates the start of time only: a reporter whose writer disappears later (a killed
+    robot) leaves the live set, and the clock runs on to stop_at with the one left (it stood still for
+    ever when the count of live reporters fell below ``participants``)."""
+    from std_msgs.msg import String
+
+    from persmon_msgs_json import Status
+    from persmon_planner.nodes.common import wrap_for
+    from persmon_planner.nodes.liveness_ros import progress_qos
+
+    pubs = {n: ros.driver.create_publisher(String, f"/persmon/progress/{n}", progress_qos()) for n in ("a", "b")}
+    latest = [0.0]
+
+    def report(t: float) -> None:
+        for n, p in list(pubs.items()):
+            p.publish(wrap_for(ros.driver, f"/persmon/progress/{n}", Status(event="progress", time=t, data={})))
+
+    def on_clock(m) -> None:
+        latest[0] = m.clock.sec + m.clock.nanosec * 1e-9
+        if latest[0] >= 300.0 and "b" in pubs:
+            ros.driver.destroy_publisher(pubs.pop("b"))  # reporter b dies at t = 300
+        report(latest[0])
+
+    ros.driver.create_subscription(Clock, "/clock", on_clock, 100)
+    report(0.0)
+    node = ros.add(ClockNode(context=ros.context, parameter_overrides=[
+        Parameter("pace", value="lockstep"), Parameter("speed", value=0.0), Parameter("window", value=50.0),
+        Parameter("rate", value=100.0), Parameter("participants", value=2), Parameter("stop_at", value=1000.0),
+        Parameter("stall_timeout", value=600.0), Parameter("drain_timeout", value=5.0)]))
+    t0 = time.monotonic()
+    with pytest.raises(SystemExit):
+        while time.monotonic() - t0 < 60:
+            ros.executor.spin_once(timeout_sec=0.005)
+    assert node.done and latest[0] == 1000.0 and "b" not in pubs
+    assert node.reporters["/persmon/progress/b"].alive is False

@@ -82,6 +82,7 @@ class ClockNode(DescribedNode):
         self.t = self.start
         self.last_wall = self.t0
         self.started = False
+        self.all_heard = False
         self.done = False
         self.drain_since: float | None = None
         self.max_lag = 0.0
@@ -120,8 +121,10 @@ class ClockNode(DescribedNode):
         dt, self.last_wall = wall - self.last_wall, wall
         if self.pace == "free":
             return self.sim_now()
-        if self.heard() < self.participants:
-            return self.t
+        if not self.all_heard:  # time starts once every participant has reported; a reporter lost later
+            if self.heard() < self.participants:  # (killed, its lease expired) must not stop it again
+                return self.t
+            self.all_heard = True
         target = lockstep_target(self.t, self.reporters, self.window, wall, self.stall_timeout)
         return target if self.speed == 0 else min(self.t + self.speed * dt, target)
 
