@@ -15,7 +15,6 @@ from persmon_planner.instance import load_instance
 from persmon_planner.monitoring import expected_gaps
 from persmon_planner.scenario import default_instance_path
 
-
 WINDOW = 10.0  # lockstep window of the killed-robot run (sim s)
 
 
