@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         # see persmon_planner/setup.py: executables for `ros2 run` in lib/<pkg>/
-        ("lib/" + package_name, ["scripts/robot", "scripts/attacker", "scripts/base_sim"]),
+        ("lib/" + package_name, ["scripts/robot", "scripts/attacker", "scripts/base_sim", "scripts/fleet"]),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -23,6 +23,7 @@ setup(
             "persmon-robot = persmon_robot.robot_node:main",
             "persmon-attacker = persmon_robot.attacker_node:main",
             "persmon-base-sim = persmon_robot.base_sim_node:main",
+            "persmon-fleet = persmon_robot.fleet_node:main",
         ],
     },
 )

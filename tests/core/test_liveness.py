@@ -92,11 +92,37 @@ def test_outbox_limits_what_the_robot_vouches_for():
     assert w.check(100.0, 0.1) == []
 
 
-def test_never_heard_robot_is_lost_after_join_timeout():
+def test_never_heard_robot_is_lost_join_timeout_after_the_team_started():
     w = LivenessWatch(stuck_timeout=5.0, join_timeout=20.0)
     w.set_plan({0: 10.0}, now=0.0, wall=0.0)
-    assert w.check(1000.0, 19.0) == []
-    assert [e[:2] for e in w.check(1000.0, 21.0)] == [("lost", 0)]
+    assert w.check(0.0, 100.0) == []  # time still stands at the plan's arrival: start-up, however long
+    assert w.check(1000.0, 119.0) == []  # started at wall 119
+    assert w.check(1000.0, 138.0) == []
+    assert [e[:2] for e in w.check(1000.0, 140.0)] == [("lost", 0)]
+
+
+def test_start_up_is_not_loss():
+    """Issue 22: no robot is declared lost before it has been heard once and the team has started."""
+    w = LivenessWatch(stuck_timeout=5.0, join_timeout=20.0)
+    w.set_plan({0: 10.0, 1: 10.0, 2: 10.0}, now=0.0, wall=0.0)
+    for r in (0, 1, 2):
+        w.liveliness(r, True, 0.1)  # matched by DDS only: not heard
+    w.on_progress(0, 0.0, 0, wall=0.2)
+    w.liveliness(0, False, 3.0)  # robot 0's lease expires before time starts (a starved process)
+    w.liveliness(1, False, 3.0)  # robot 1's too, never having reported
+    assert w.check(0.0, 5.0) == [] and w.live() == {0, 1, 2}
+    w.liveliness(0, True, 6.0)
+    w.on_progress(1, 0.0, 0, wall=6.0)
+    w.liveliness(1, True, 6.0)
+    w.on_progress(2, 0.0, 0, wall=6.0)
+    assert w.check(0.0, 7.0) == []
+    for k in range(1, 5):  # the team runs: still nobody lost
+        for r in (0, 1, 2):
+            w.on_visit(r, 4.0 * k, 4.0 * k, 7.0 + k)
+            w.on_progress(r, 5.0 * k, k, wall=7.0 + k)
+        assert w.check(5.0 * k, 7.0 + k) == []
+    w.liveliness(2, False, 12.0)  # heard, team started: now an expired lease is a loss
+    assert [e[:2] for e in w.check(20.0, 12.1)] == [("lost", 2)]
 
 
 def test_reported_times_never_run_backwards():

@@ -26,7 +26,7 @@ from .demo_processes import (  # noqa: F401 (re-exported: the demo's process API
     wait_ready,
 )
 from .instance import load_instance
-from .scenario import default_instance_path, patrol_nodes
+from .scenario import default_instance_path, fleets, patrol_nodes, robots_per_process
 
 
 def add_demo_args(p: argparse.ArgumentParser) -> None:
@@ -90,6 +90,10 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--team-key", default="", metavar="FILE",
                    help="sign and verify every message with this team key (HMAC-SHA256; make one with "
                         "'python -m persmon_msgs_json.auth FILE')")
+    p.add_argument("--robots-per-process", type=int, default=None, metavar="K",
+                   help="host K robot nodes in each persmon-fleet process (one executor; each robot still its own "
+                        "node, namespace, parameters and liveliness); default: one process per robot while the "
+                        "robots fit the cores, else the robots spread evenly over one fleet per core")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
 
@@ -105,6 +109,14 @@ def _speed(text: str) -> float:
     if not v > 0 or v == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a number > 0 or 'max', got {text!r}")
     return v
+
+
+def in_fleets(args: argparse.Namespace, specs, robots: int):
+    """The node list with the robots grouped into fleet processes (``--robots-per-process``); a robot
+    ``--lose-robot`` kills keeps a process of its own (killing a fleet would lose all its robots)."""
+    k = robots_per_process(robots, getattr(args, "robots_per_process", None))
+    lose = getattr(args, "lose_robot", None)
+    return fleets(specs, k, keep=() if lose is None else (int(lose),))
 
 
 def pace_args(args: argparse.Namespace) -> dict:
@@ -164,6 +176,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                                        "change_psi_factor": float(args.change_psi),
                                        "change_duration_factor": float(args.change_duration)},
                          team_key_file=_key_path(args))
+    specs = in_fleets(args, specs, robots)
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
           f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed or 'max'}x",
           flush=True)
@@ -373,11 +386,14 @@ def run_demo(args: argparse.Namespace) -> int:
                                        for k in range(robots)}
                          if args.motion == "base" else None, team_key_file=_key_path(args),
                          record=prepare_record(args, out), viz=want_viz(args))
+    specs = in_fleets(args, specs, robots)
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed or 'max'}x, motion {args.motion}"
           + (f" (engine {args.engine}, speed_cv {noise.speed_cv:g}, stop_rate {noise.stop_rate:g}, "
              f"stop_mean {noise.stop_mean:g})"
-             if args.motion == "base" else "") + f"; {len(specs)} processes", flush=True)
+             if args.motion == "base" else "") + f"; {len(specs)} processes"
+          + (f" ({sum(len(s_.members) for s_ in specs)} robots in {sum(bool(s_.members) for s_ in specs)} fleets)"
+             if any(s_.members for s_ in specs) else ""), flush=True)
     code, summary = run_processes(args, specs, out, robots)
     if summary is None:
         return code or 1

@@ -60,6 +60,12 @@ def wait_ready(out: Path, specs, timeout: float) -> bool:
             "estimator": ("estimator: plan 0", "estimator: hears ")}
     need = {s.name: keys[s.executable] + (("base ready on",) if s.parameters.get("motion") == "base" else ())
             for s in specs if s.executable in keys}
+    for s in specs:  # a fleet process: each of its robots, by the id in its lines
+        for m in s.members:
+            k = m.parameters["robot_id"]
+            need.setdefault(s.name, ())
+            need[s.name] += (f"robot {k}: plan 0 from",) + ((f"robot {k}: base ready on",)
+                                                             if m.parameters.get("motion") == "base" else ())
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         done = [n for n, key in need.items()
@@ -93,6 +99,9 @@ def launch(specs, out: Path) -> list[tuple[str, subprocess.Popen]]:
     try:
         for s in specs:
             exe = bindir / s.script
+            if s.members:  # a fleet: its members' parameters in a file, by node name
+                s.params_file = str((out / "logs" / f"{s.name}.params.yaml").resolve())
+                Path(s.params_file).write_text(s.fleet_params())
             cmd = [str(exe) if exe.exists() else s.script] + s.ros_args()
             with open(out / "logs" / f"{s.name}.log", "w") as log:
                 procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),

@@ -16,6 +16,14 @@ A robot is judged on three signals, each in the time base it is reliable in:
    ``monitoring.RobotWatch``) of *its own* processed time it has visited nothing.  Measured on
    the robot's clock, this cannot be caused by the robot or the monitor lagging.
 
+Start-up is not loss: no robot is judged before the team has started (the monitor's time has moved
+past the time it received the first plan at: while a demo's processes come up, time stands still)
+nor before it has been heard from once (a liveliness lease that expires before the robot's first
+progress report is its slow start, not its death); a robot of the plan never heard from at all is
+lost ``join_timeout`` wall s after the team started.  (Measured: 50 robot processes on 2 cores, 15
+were declared lost at t = 0 by expired leases and came back, and the planner re-planned 7 times
+before the clock had moved.)
+
 A robot that lags the monitor by more than its limit is *behind*: reported once per episode as
 "the machine cannot keep up", never as a loss.  ``Debouncer`` turns changes of the live set
 into at most one re-plan per ``window`` (wall s).  Times reported by ``LivenessWatch.check`` are
@@ -68,6 +76,8 @@ class LivenessWatch:
     limits: dict[int, float] = field(default_factory=dict)
     plan_wall: float = 0.0
     last_time: float = -INF  # the latest time reported, so reported times never run backwards
+    plan_time: float | None = None  # simulated time the first plan was received at
+    started_wall: float | None = None  # wall time the team started (the monitor's time moved past plan_time)
 
     def robot(self, r: int) -> RobotLiveness:
         return self.robots.setdefault(int(r), RobotLiveness())
@@ -77,15 +87,16 @@ class LivenessWatch:
         """A new plan: limits from its gaps; every robot in it gets a fresh start at ``now``."""
         self.limits = {r: (self.timeout or 2 * g + self.diameter + 5.0) for r, g in gaps.items()}
         self.plan_wall = wall
+        if self.plan_time is None:
+            self.plan_time = now
         for r in gaps:
             st = self.robot(r)
             st.last_visit = max(st.last_visit, now)
 
     def liveliness(self, r: int, alive: bool, wall: float) -> None:
-        st = self.robot(r)
-        st.alive = alive
-        if alive and st.heard_wall is None:
-            st.heard_wall = wall
+        """DDS liveliness of the robot's progress writer.  A match alone is not "heard": the robot is
+        judged only after its first progress report or visit."""
+        self.robot(r).alive = alive
 
     def on_progress(self, r: int, t: float, sent: int, wall: float, complete: float | None = None) -> None:
         """The robot has processed up to ``t``; its ``sent`` visits are all it made up to ``complete``
@@ -126,13 +137,19 @@ class LivenessWatch:
         """Robots not declared lost (those of the plan and any heard from)."""
         return {r for r, st in self.robots.items() if st.lost is None and (r in self.limits or st.heard_wall)}
 
+    def started(self, now: float, wall: float) -> bool:
+        """Has the team started (the monitor's time moved past the first plan's arrival)?  Latched."""
+        if self.started_wall is None and self.plan_time is not None and now > self.plan_time:
+            self.started_wall = wall
+        return self.started_wall is not None
+
     def _reason(self, r: int, st: RobotLiveness, now: float, wall: float) -> str | None:
-        if st.alive is False:
-            return "liveliness lease expired (process or link lost)"
-        if st.heard_wall is None:
-            if r in self.limits and wall - self.plan_wall > self.join_timeout:
+        if st.heard_wall is None:  # not judged before its first report, whatever DDS says of its lease
+            if r in self.limits and wall - max(self.plan_wall, self.started_wall) > self.join_timeout:
                 return f"never heard from in {self.join_timeout:g} wall s"
             return None
+        if st.alive is False:
+            return "liveliness lease expired (process or link lost)"
         if st.progress > -INF and now > st.progress:
             # waiting since the monitor's time went past the robot's (not since time stood still)
             st.waiting_wall = wall if st.waiting_wall is None else st.waiting_wall
@@ -162,6 +179,8 @@ class LivenessWatch:
         t = max(now, self.last_time)
         self.last_time = t
         out = []
+        if not self.started(now, wall):
+            return out  # start-up: nobody is lost, back or behind yet
         for r in sorted(self.robots.keys() | self.limits.keys()):
             st = self.robot(r)
             if st.lost is None:

@@ -23,9 +23,17 @@ class NodeSpec:
     name: str
     parameters: dict[str, Any] = field(default_factory=dict)
     namespace: str = ""  # e.g. "robot_0" (a robot's own nodes, ROS convention); "" = the root
+    members: list[NodeSpec] = field(default_factory=list)  # a fleet process: the robot nodes it hosts
+    params_file: str = ""  # a fleet's parameters file (written by the demo's launch, fleet_params_yaml)
 
     def ros_args(self) -> list[str]:
-        """``--ros-args -r __node:=name [-r __ns:=/ns] -p k:=v ...`` for a command line."""
+        """``--ros-args -r __node:=name [-r __ns:=/ns] -p k:=v ...`` for a command line; for a fleet
+        ``--nodes ns/name,... --ros-args --params-file FILE`` (each member's parameters by its name)."""
+        if self.members:
+            if not self.params_file:
+                raise ValueError(f"{self.name}: a fleet needs its params_file written first")
+            return ["--nodes", ",".join(f"{m.namespace}/{m.name}".lstrip("/") for m in self.members),
+                    "--ros-args", "--params-file", self.params_file]
         out = ["--ros-args", "-r", f"__node:={self.name}"]
         if self.namespace:
             out += ["-r", f"__ns:=/{self.namespace.strip('/')}"]
@@ -35,6 +43,15 @@ class NodeSpec:
                 val = "''"
             out += ["-p", f"{k}:={val}"]
         return out
+
+    def fleet_params(self) -> str:
+        """A fleet's ROS 2 parameters file: each member's parameters under its fully qualified name (JSON
+        is YAML, so no YAML writer is needed)."""
+        import json
+
+        doc = {("/" + m.namespace.strip("/") + "/" if m.namespace.strip("/") else "/") + m.name:
+               {"ros__parameters": dict(m.parameters)} for m in self.members}
+        return json.dumps(doc, indent=1) + "\n"
 
 
 LOCKSTEP_TICK = 0.25  # wall s between a lockstep walk robot's timer steps (it also steps on each /clock jump)
@@ -150,3 +167,38 @@ def patrol_nodes(
             if s_.executable in ("planner", "monitor", "robot", "base_sim", "markers", "viz", "world", "estimator"):
                 s_.parameters["team_key_file"] = str(team_key_file)
     return nodes + extra
+
+
+def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) -> list[NodeSpec]:
+    """The robot nodes of ``specs`` hosted ``per_process`` to a ``persmon-fleet`` process (one executor,
+    each robot still its own node, namespace, parameters and liveliness); ``per_process`` <= 1 leaves
+    them one per process.  Robots in ``keep`` (e.g. the one ``--lose-robot`` kills) keep their own
+    process.  Every other node is unchanged, in order, the fleets where their first robot was."""
+    if per_process <= 1:
+        return list(specs)
+    robots = [s for s in specs if s.executable == "robot" and int(s.parameters.get("robot_id", -1)) not in keep]
+    groups = [robots[i:i + per_process] for i in range(0, len(robots), per_process)]
+    out: list[NodeSpec] = []
+    for s in specs:
+        g = next((g for g in groups if g and g[0] is s), None)
+        if g is not None:
+            ids = [int(m.parameters["robot_id"]) for m in g]
+            out.append(NodeSpec("persmon_robot", "fleet", "persmon-fleet", f"persmon_fleet_{ids[0]}_{ids[-1]}",
+                                members=list(g)))
+        elif not any(s in g for g in groups):
+            out.append(s)
+    return out
+
+
+def robots_per_process(robots: int, asked: int | None, cores: int | None = None) -> int:
+    """``--robots-per-process``: ``asked`` when given (>= 1), else one process per robot while the robots
+    fit the cores and, beyond, as many robots per fleet as spread them evenly over the cores."""
+    import math
+    import os
+
+    if asked is not None:
+        if asked < 1:
+            raise ValueError(f"--robots-per-process: expected an integer >= 1, got {asked}")
+        return asked
+    cores = cores or os.cpu_count() or 1
+    return 1 if robots <= cores else math.ceil(robots / cores)
