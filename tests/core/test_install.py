@@ -13,9 +13,9 @@ import pytest
 
 PACKAGES = {"persmon_msgs_json": [],
             "persmon_planner": ["planner", "monitor", "clock", "viz", "recorder", "world", "estimator"],
-            "persmon_robot": ["robot", "attacker", "base_sim"]}
+            "persmon_robot": ["robot", "attacker", "base_sim", "fleet"]}
 CONSOLE = ["persmon", "persmon-planner", "persmon-robot", "persmon-monitor", "persmon-clock", "persmon-viz",
-           "persmon-recorder", "persmon-base-sim", "persmon-world", "persmon-estimator"]
+           "persmon-recorder", "persmon-base-sim", "persmon-world", "persmon-estimator", "persmon-fleet"]
 
 
 def _check_prefix(prefix: Path) -> None:
