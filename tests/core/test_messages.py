@@ -50,7 +50,7 @@ def test_round_trips():
     ('{"type":"visit","schema_version":1,"robot":0,"vertex":[1],"arrive":1,"depart":2}',
      "vertex: expected a vertex id"),
     ('{"type":"visit","schema_version":2,"robot":0,"vertex":1,"arrive":1,"depart":2}', "schema_version: expected 1"),
-    ('{"type":"plan","schema_version":1,"kind":"tours","robots":[]}', "kind: expected 'walks' or 'markov'"),
+    ('{"type":"plan","schema_version":1,"kind":"tours","robots":[]}', "kind: expected 'walks', 'markov' or 'reactive'"),
     ('{"type":"plan","schema_version":1,"kind":"walks","robots":[{"robot":0,"walk":["a"],"holds":[1,2]}]}',
      "robots[0].holds: expected 1 values"),
     ('{"type":"plan","schema_version":1,"kind":"markov","robots":[{"robot":0,"vertices":[1,2],'

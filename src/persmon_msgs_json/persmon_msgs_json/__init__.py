@@ -13,8 +13,10 @@ from .schemas import (
                       MessageError,
                       Plan,
                       RobotChain,
+                      RobotReactive,
                       RobotWalk,
                       Status,
+                      TeamMsg,
                       Token,
                       TruthEvent,
                       TruthEvents,
@@ -29,7 +31,8 @@ from .schemas import (
 )
 
 __all__ = ["DEFAULT_LIMITS", "MESSAGES", "SCHEMA_VERSION", "Detection", "DetectionReport", "Instance",
-           "LatencyReport", "Limits", "Message", "MessageError", "Plan", "RobotChain", "RobotWalk", "Status", "Token",
+           "LatencyReport", "Limits", "Message", "MessageError", "Plan", "RobotChain", "RobotReactive", "RobotWalk",
+           "Status", "TeamMsg", "Token",
            "TruthEvent", "TruthEvents", "VertexLatency", "Visit", "Visits", "check_tree", "loads", "number",
            "parse_any",
            "visit_list"]

@@ -88,8 +88,19 @@ class RobotChain:
 
 
 @dataclass
+class RobotReactive:
+    """One robot of a reactive plan: its vertex id at the plan's start."""
+
+    robot: int
+    start: Any
+
+
+@dataclass
 class Plan(Message):
-    """A patrol plan on ``/persmon/plan``: ``kind`` ``walks`` (chapter 3) or ``markov`` (4-5).
+    """A patrol plan on ``/persmon/plan``: ``kind`` ``walks`` (chapter 3), ``markov`` (4-5) or ``reactive``
+    (the field's strategies: each robot picks its next vertex on arrival; ``algorithm`` names the strategy,
+    ``params`` its parameters, each robot entry ``{robot, start}``; ``algorithm``/``params`` are in the
+    document of reactive plans only).
 
     ``start_time`` is the simulated time at which robots switch to this plan (walk phases are
     relative to it); ``plan_id`` increases with every re-plan.  ``info`` carries planner
@@ -98,20 +109,27 @@ class Plan(Message):
 
     TYPE: ClassVar[str] = "plan"
     kind: str = "walks"
-    robots: list[RobotWalk | RobotChain] = field(default_factory=list)
+    robots: list[RobotWalk | RobotChain | RobotReactive] = field(default_factory=list)
     plan_id: int = 0
     start_time: float = 0.0
     instance_name: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+    algorithm: str = ""  # reactive plans: the strategy's name
+    params: dict[str, Any] = field(default_factory=dict)  # reactive plans: the strategy's parameters
+
+    KINDS: ClassVar[tuple[str, ...]] = ("walks", "markov", "reactive")
 
     def body(self) -> dict[str, Any]:
-        return {
+        out = {
             "kind": self.kind, "plan_id": self.plan_id, "start_time": self.start_time,
             "instance_name": self.instance_name, "robots": [asdict(r) for r in self.robots],
             "info": self.info,
         }
+        if self.kind == "reactive":
+            out.update(algorithm=self.algorithm, params=self.params)
+        return out
 
-    def robot(self, rid: int) -> RobotWalk | RobotChain | None:
+    def robot(self, rid: int) -> RobotWalk | RobotChain | RobotReactive | None:
         return next((r for r in self.robots if r.robot == rid), None)
 
     @classmethod
@@ -133,10 +151,16 @@ class Plan(Message):
     @classmethod
     def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> Plan:
         kind = _req(d, "kind", "")
-        if kind not in ("walks", "markov"):
-            raise MessageError(f"kind: expected 'walks' or 'markov', got {_short(kind)}")
+        if kind not in cls.KINDS:
+            raise MessageError(f"kind: expected 'walks', 'markov' or 'reactive', got {_short(kind)}")
+        algorithm, params = "", {}
+        if kind == "reactive":
+            algorithm = _str(_req(d, "algorithm", ""), "algorithm")
+            if not algorithm:
+                raise MessageError("algorithm: must not be empty")
+            params = _dict(d.get("params", {}), "params")
         robots_raw = _list(_req(d, "robots", ""), "robots")
-        robots: list[RobotWalk | RobotChain] = []
+        robots: list[RobotWalk | RobotChain | RobotReactive] = []
         seen: set[int] = set()
         for k, r in enumerate(robots_raw):
             p = f"robots[{k}]"
@@ -145,7 +169,9 @@ class Plan(Message):
             if rid in seen:
                 raise MessageError(f"{p}.robot: duplicate robot id {rid}")
             seen.add(rid)
-            if kind == "walks":
+            if kind == "reactive":
+                robots.append(RobotReactive(rid, _vid(_req(r, "start", p + "."), f"{p}.start")))
+            elif kind == "walks":
                 walk = _list(_req(r, "walk", p + "."), f"{p}.walk", nonempty=True)
                 walk = [_vid(v, f"{p}.walk[{i}]") for i, v in enumerate(walk)]
                 holds = _list(r.get("holds", [0.0] * len(walk)), f"{p}.holds")
@@ -176,7 +202,7 @@ class Plan(Message):
             plan_id=_int(d.get("plan_id", 0), "plan_id", minimum=0),
             start_time=_num(d.get("start_time", 0.0), "start_time", minimum=0.0),
             instance_name=_str(d.get("instance_name", ""), "instance_name"),
-            info=_dict(d.get("info", {}), "info"),
+            info=_dict(d.get("info", {}), "info"), algorithm=algorithm, params=params,
         )
 
 
@@ -362,9 +388,39 @@ class Status(Message):
                    data=_dict(d.get("data", {}), "data"))
 
 
+@dataclass
+class TeamMsg(Message):
+    """A reactive strategy's message to the team on ``/persmon/team`` (the library's
+    ``strategies.base.TeamMessage`` on the wire): ``sender`` robot id, ``time`` (sim s sent), ``kind``
+    (``visit``, ``intention``, ``bid``, ...), ``data`` (the strategy's payload; vertex ids are instance
+    positions, checked by the receiving robot), ``xy`` the sender's position when it sent it (for the
+    receiver's ``comm_range``) and ``plan_id`` (messages of another plan are dropped)."""
+
+    TYPE: ClassVar[str] = "team"
+    sender: int = 0
+    time: float = 0.0
+    kind: str = ""
+    data: dict[str, Any] = field(default_factory=dict)
+    xy: list[float] = field(default_factory=list)
+    plan_id: int = 0
+
+    @classmethod
+    def parse(cls, d: dict[str, Any], limits: Limits = DEFAULT_LIMITS) -> TeamMsg:
+        kind = _req(d, "kind", "")
+        if not isinstance(kind, str) or not kind:
+            raise MessageError(f"kind: expected a non-empty string, got {_short(kind)}")
+        xy = _list(d.get("xy", []), "xy")
+        if len(xy) not in (0, 2):
+            raise MessageError(f"xy: expected [x, y] or [], got {len(xy)} values")
+        return cls(sender=_int(_req(d, "sender", ""), "sender", minimum=0),
+                   time=_num(_req(d, "time", ""), "time", minimum=0.0), kind=kind,
+                   data=_dict(d.get("data", {}), "data"), xy=[_num(x, f"xy[{i}]") for i, x in enumerate(xy)],
+                   plan_id=_int(d.get("plan_id", 0), "plan_id", minimum=0))
+
+
 MESSAGES: dict[str, type[Message]] = {
     c.TYPE: c for c in (Instance, Plan, Visit, Visits, LatencyReport, Detection, DetectionReport, TruthEvents, Token,
-                         Status)
+                         Status, TeamMsg)
 }
 
 

@@ -8,6 +8,7 @@ DETECTIONS = "/persmon/detections"
 DETECTION_REPORTS = "/persmon/detection_reports"  # detection_report, forwarded by the robots
 TRUTH_EVENTS = "/persmon/truth/events"  # truth_events: the simulated world's ground truth, for evaluation
 TOKEN = "/persmon/token"
+TEAM = "/persmon/team"  # team: reactive strategies' messages between robots (visits, intentions, bids)
 STATUS = "/persmon/status"
 PARAMS = "/persmon/params"
 CLOCK = "/clock"

@@ -117,11 +117,17 @@ def cmd_plan_markov(args: argparse.Namespace) -> int:
 
 
 def evaluate(inst, plan: Plan) -> dict[str, Any]:
-    """The ``persmon evaluate`` report for a walk or Markov plan."""
-    from .plans import evaluate_walk_plan, plan_to_chains
+    """The ``persmon evaluate`` report for a walk or Markov plan (walks: with the field's ``idleness`` block,
+    exact over the plan's hyperperiod, and its ``interferences``, persmon_planner.field_metrics)."""
+    from .plans import evaluate_walk_plan, plan_to_chains, plan_to_walks
 
     if plan.kind == "walks":
-        return evaluate_walk_plan(inst, plan)
+        from .field_metrics import walk_plan_idleness
+
+        return {**evaluate_walk_plan(inst, plan), **walk_plan_idleness(inst, list(plan_to_walks(inst, plan).values()))}
+    if plan.kind == "reactive":
+        raise ValueError("plan: a reactive plan decides as it goes and has no exact evaluation; run it "
+                         "(persmon demo --algorithm <strategy>) and read summary.json's idleness")
     from .stochastic.api import MarkovPolicy, evaluate_markov
 
     chains = plan_to_chains(inst, plan)

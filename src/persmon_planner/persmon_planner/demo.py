@@ -31,9 +31,12 @@ from .scenario import default_instance_path, patrol_nodes
 
 def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--instance", default="", help="instance file (default: the shipped one)")
-    p.add_argument("--kind", default="walks", choices=["walks", "markov"], help="latency walks or Markov chains")
+    p.add_argument("--kind", default="walks", choices=["walks", "markov", "reactive"],
+                   help="latency walks, Markov chains, or a reactive strategy (inferred from --algorithm)")
     p.add_argument("--algorithm", default="",
-                   help="planner (walks: default orienteering-greedy; markov: default regions)")
+                   help="planner (walks: default orienteering-greedy; markov: default regions) or one of the field's "
+                        "reactive strategies (random, cr, hcr, hpcc, cgg, msp, gbs, sebs, cbls, dtag, dtap, ahpa; "
+                        "docs/reactive-strategies-on-robots.md)")
     p.add_argument("--distributed", action="store_true",
                    help="markov: the robots improve their chains by token passing (thesis 4.7)")
     p.add_argument("--chain-search", action=argparse.BooleanOptionalAction, default=True,
@@ -92,6 +95,45 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                         "'python -m persmon_msgs_json.auth FILE')")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
+    p.add_argument("--attrition", type=_times, default=[], metavar="T1,T2,...",
+                   help="at each simulated time stop the lowest-id remaining robot (SIGKILL; as patrolling_sim's "
+                        "attrition_times), on top of --lose-robot")
+    c = p.add_argument_group("what robots tell each other (strategy messages, heartbeats and tokens; not the visits)")
+    c.add_argument("--comm-loss", type=float, default=0.0, metavar="P",
+                   help="probability that a receiving robot drops a message from another robot")
+    c.add_argument("--comm-delay", type=float, default=0.0, metavar="S", help="sim s before a robot acts on it")
+    c.add_argument("--comm-range", type=float, default=0.0, metavar="D",
+                   help="a robot hears another only within D map units (0: unlimited)")
+    p.add_argument("--strategy-params", default="{}", metavar="JSON",
+                   help="reactive strategies: their parameters, a JSON object (docs/strategies.md)")
+    p.add_argument("--interference-distance", type=float, default=2.0, metavar="D",
+                   help="the monitor counts an interference when two robots come within D map units (default 2)")
+
+
+def _times(text: str) -> list[float]:
+    """``--attrition``: comma-separated simulated times >= 0."""
+    out = []
+    for part in text.split(","):
+        try:
+            t = float(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected simulated times T1,T2,..., got {part!r}") from None
+        if not t >= 0 or t == float("inf"):
+            raise argparse.ArgumentTypeError(f"expected simulated times >= 0, got {part!r}")
+        out.append(t)
+    return sorted(out)
+
+
+def comm_params(args: argparse.Namespace) -> dict[str, float]:
+    """The robots' comm model parameters (checked here: a clear error before any node starts)."""
+    out = {"comm_loss": float(args.comm_loss), "comm_delay": float(args.comm_delay),
+           "comm_range": float(args.comm_range)}
+    if not 0 <= out["comm_loss"] <= 1:
+        raise ValueError(f"--comm-loss: a probability in [0, 1], got {args.comm_loss}")
+    for k in ("comm_delay", "comm_range"):
+        if not 0 <= out[k] < float("inf"):
+            raise ValueError(f"--{k.replace('_', '-')}: expected a finite number >= 0, got {out[k]}")
+    return out
 
 
 def _speed(text: str) -> float:
@@ -163,6 +205,8 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          world_params={"change_at": float(args.change_at),
                                        "change_psi_factor": float(args.change_psi),
                                        "change_duration_factor": float(args.change_duration)},
+                         robot_params={k: comm_params(args) for k in range(robots)},
+                         monitor_params={"interference_distance": float(args.interference_distance)},
                          team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
           f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed or 'max'}x",
@@ -322,6 +366,12 @@ def run_demo(args: argparse.Namespace) -> int:
     inst.require_connected()
     if args.kind == "markov":
         return run_markov_demo(args, inst, inst_path)
+    from .strategies import REACTIVE_ALGORITHMS
+
+    if args.kind == "reactive" or args.algorithm in REACTIVE_ALGORITHMS:
+        from .demo_reactive import run_reactive_demo
+
+        return run_reactive_demo(args, inst, inst_path)
     from .latency.robustness import NoiseModel, plan_latency_robust
     from .latency.walks import expand
 
@@ -362,6 +412,7 @@ def run_demo(args: argparse.Namespace) -> int:
     else:
         duration = max(600.0, 3 * pattern_period(inst, pre_walks))
     out = Path(args.out)
+    stall = {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0))} if args.motion == "base" else {}
     base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean,
                    "engine": args.engine}
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
@@ -369,9 +420,9 @@ def run_demo(args: argparse.Namespace) -> int:
                          report_period=duration / (100 if args.lose_robot is not None else 20), **pace_args(args),
                          motion=args.motion, base_params=base_params, planner_params=planner_params,
                          # a base silent for 2 wall s counts as stalled, however fast the clock runs
-                         robot_params={k: {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0))}
-                                       for k in range(robots)}
-                         if args.motion == "base" else None, team_key_file=_key_path(args),
+                         robot_params={k: {**comm_params(args), **stall} for k in range(robots)},
+                         monitor_params={"interference_distance": float(args.interference_distance)},
+                         team_key_file=_key_path(args),
                          record=prepare_record(args, out), viz=want_viz(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed or 'max'}x, motion {args.motion}"

@@ -181,18 +181,33 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
         victim = next(p for name, p in procs if name == f"persmon_robot_{args.lose_robot}")
     stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
     lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
+    attrition = list(getattr(args, "attrition", None) or [])  # sorted sim times
+    stopped: set = set()
     t0 = time.monotonic()
     while clock.poll() is None:
         if victim is not None and victim.poll() is None and _sim_time(out) >= lose_at:
             victim.kill()
+            stopped.add(victim)
             print(f"persmon demo: killed robot {args.lose_robot} at t~{_sim_time(out):g}", flush=True)
+        while attrition and _sim_time(out) >= attrition[0]:
+            t_a = attrition.pop(0)
+            left = [(int(n.rsplit("_", 1)[1]), p) for n, p in procs
+                    if n.startswith("persmon_robot_") and p.poll() is None and p not in stopped]
+            if len(left) <= 1:
+                print(f"persmon demo: --attrition at {t_a:g}: only {len(left)} robot left; it keeps going",
+                      flush=True)
+                continue
+            rid, p = min(left, key=lambda x: x[0])
+            p.kill()
+            stopped.add(p)
+            print(f"persmon demo: attrition at {t_a:g}: stopped robot {rid} at t~{_sim_time(out):g}", flush=True)
         if time.monotonic() - t0 > args.timeout:
             speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
             print(f"persmon demo: timed out after {args.timeout:g} wall s at simulated t~{_sim_time(out):g} of "
                   f"{stop_at:g} ({speed or 'max'}x): the run was cut short there and the results below cover only "
                   f"that part; pass a larger --timeout (or --speed) to finish it", file=sys.stderr)
             return 1
-        dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
+        dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p not in stopped]
         if dead:
             print(f"persmon demo: node(s) exited early: {dead} (see {out / 'logs'})", file=sys.stderr)
             return 1

@@ -110,9 +110,14 @@ def expected_gaps(inst, plan) -> dict[int, float]:
     """Per robot of ``plan``, the longest time between two of its consecutive visits (any vertex):
     what "no visit for too long" is measured against when deciding a robot is lost."""
     from .latency.walks import expand
-    from .plans import plan_to_chains, plan_to_walks
+    from .plans import plan_to_chains, plan_to_reactive, plan_to_walks
 
     out: dict[int, float] = {}
+    if plan.kind == "reactive":  # a strategy moves to a neighbour: at most the longest edge between visits
+        L = inst.length_matrix
+        off = ~np.eye(inst.n, dtype=bool) & np.isfinite(L)
+        longest = float(L[off].max()) if off.any() else 0.0
+        return {rid: longest for rid in plan_to_reactive(inst, plan)}
     if plan.kind == "walks":
         for rid, w in plan_to_walks(inst, plan).items():
             s = expand(inst, w)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from persmon_msgs_json import MessageError, Plan, RobotChain, RobotWalk
+from persmon_msgs_json import MessageError, Plan, RobotChain, RobotReactive, RobotWalk
 
 from .instance.model import Instance
 from .latency.walks import TimedWalk, latency
@@ -78,6 +78,40 @@ def plan_to_chains(inst: Instance, plan: Plan) -> dict[int, tuple[list[int], np.
             if i != j and not np.isfinite(L[pos[i], pos[j]]):
                 raise MessageError(f"robots[{k}].matrix[{i}][{j}]: no edge {r.vertices[i]!r} -> {r.vertices[j]!r}")
         out[r.robot] = (pos, P)
+    return out
+
+
+def reactive_to_plan(inst: Instance, algorithm: str, starts: dict[int, int], *, params: dict[str, Any] | None = None,
+                     info: dict[str, Any] | None = None, plan_id: int = 0, start_time: float = 0.0) -> Plan:
+    """A ``reactive`` plan: strategy ``algorithm`` with ``params``; robot id -> start vertex position."""
+    check_reactive_algorithm(algorithm)
+    robots = [RobotReactive(rid, inst.ids[int(v)]) for rid, v in sorted(starts.items())]
+    return Plan(kind="reactive", robots=robots, plan_id=plan_id, start_time=start_time, instance_name=inst.name,
+                info=info or {}, algorithm=algorithm, params=dict(params or {}))
+
+
+def check_reactive_algorithm(algorithm: str, field: str = "algorithm") -> None:
+    """ValueError naming ``field`` unless ``algorithm`` is one of the library's reactive strategies."""
+    from .strategies import REACTIVE_ALGORITHMS
+
+    if algorithm not in REACTIVE_ALGORITHMS:
+        raise MessageError(f"{field}: unknown reactive strategy {algorithm!r} "
+                           f"(one of {', '.join(REACTIVE_ALGORITHMS)})")
+
+
+def plan_to_reactive(inst: Instance, plan: Plan) -> dict[int, int]:
+    """Robot id -> start vertex position of a reactive plan; MessageError naming ``algorithm`` (an unknown
+    strategy) or ``robots[k].start`` (a vertex the instance lacks)."""
+    if plan.kind != "reactive":
+        raise MessageError(f"kind: expected 'reactive', got {plan.kind!r}")
+    check_reactive_algorithm(plan.algorithm)
+    out = {}
+    for k, r in enumerate(plan.robots):
+        assert isinstance(r, RobotReactive)
+        try:
+            out[r.robot] = inst.idx(r.start)
+        except ValueError:
+            raise MessageError(f"robots[{k}].start: unknown vertex {r.start!r} (instance {inst.name!r})") from None
     return out
 
 

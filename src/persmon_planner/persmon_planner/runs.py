@@ -206,12 +206,20 @@ TIMERESULTS_HEADER = "Time;Idleness min;Idleness avg;Idleness stddev;Idleness ma
 
 
 def patrolling_sim_rows(node: np.ndarray, robot: list[int], arrive: list[float], start: float, end: float,
-                        period: float = 180.0) -> tuple[list[tuple], list[tuple]]:
+                        period: float = 180.0, interferences: list[float] | None = None
+                        ) -> tuple[list[tuple], list[tuple]]:
     """The rows of patrolling_sim's ``monitor.cpp``: per visit (in arrival order) the node's idleness
     = time since its previous visit's *arrival* (since ``start`` for its first visit; patrolling_sim
     counts goals reached, not departures), and every ``period`` s the running min, mean, population
     stddev and max of all idleness values so far (its min skips values below 0.1, as theirs does).
-    Interferences (robots meeting) are not modelled by persmon: always 0."""
+    The Interferences column is the number of encounters so far, as the peer's ``interference_cnt``
+    (``interferences``: their times, persmon_planner.field_metrics; None: 0 throughout, as the peer's
+    always-false check gives)."""
+    times_i = np.sort(np.asarray(interferences if interferences is not None else [], dtype=float))
+
+    def cnt(t: float) -> int:
+        return int(np.searchsorted(times_i, t, side="right"))
+
     order = np.argsort(np.asarray(arrive), kind="stable")
     last: dict[int, float] = {}
     idl_rows, samples, times = [], [], []
@@ -219,7 +227,7 @@ def patrolling_sim_rows(node: np.ndarray, robot: list[int], arrive: list[float],
         t, v = float(arrive[k]), int(node[k])
         idl = t - last.get(v, start)
         last[v] = t
-        idl_rows.append((t, int(robot[k]), v, idl, 0))
+        idl_rows.append((t, int(robot[k]), v, idl, cnt(t)))
         samples.append(idl)
         times.append(t)
     tr_rows = []
@@ -238,21 +246,28 @@ def patrolling_sim_rows(node: np.ndarray, robot: list[int], arrive: list[float],
         if n:
             avg = float(s[:n].mean())
             sd = float(s[:n].std())
-            tr_rows.append((t - start, mn, avg, sd, mxv, 0))
+            tr_rows.append((t - start, mn, avg, sd, mxv, cnt(t)))
         t += period
     return idl_rows, tr_rows
 
 
-def export_patrolling_sim(inst: Instance, run: Run, out: str | Path, exp: str = "persmon", period: float = 180.0
-                          ) -> list[Path]:
+def export_patrolling_sim(inst: Instance, run: Run, out: str | Path, exp: str = "persmon", period: float = 180.0,
+                          distance: float | None = None) -> list[Path]:
     """Write ``<out>/<exp>_idleness.csv``, ``<out>/<exp>_timeresults.csv`` and append ``<out>/<exp>``
-    to ``<out>/experiments.txt`` (patrolling_sim's monitor layout; nodes are instance positions)."""
+    to ``<out>/experiments.txt`` (patrolling_sim's monitor layout; nodes are instance positions).
+    Interferences: the encounters within ``distance`` (default the peer's 2) of the tracks rebuilt from
+    the visits (persmon_planner.field_metrics, as the monitor's summary counts them)."""
+    from .field_metrics import INTERFERENCE_DISTANCE, interference_summary
+
     o = Path(out)
     o.mkdir(parents=True, exist_ok=True)
     pos = _positions(inst, run)
     start = float(run.plans[0].get("start_time", 0.0)) if run.plans else 0.0
     end = max([run.t_end] + list(run.arrive))
-    idl, tr = patrolling_sim_rows(pos, run.robot, run.arrive, start, end, period)
+    inter = interference_summary(inst.xy, run.robot, pos, run.arrive, run.depart,
+                                 INTERFERENCE_DISTANCE if distance is None else distance, end=end, max_events=None)
+    times = None if inter["count"] is None else [e[0] for e in inter["events"]]
+    idl, tr = patrolling_sim_rows(pos, run.robot, run.arrive, start, end, period, times)
     f1, f2 = o / f"{exp}_idleness.csv", o / f"{exp}_timeresults.csv"
     with open(f1, "w") as fh:
         fh.write(IDLENESS_HEADER + "\n")
@@ -283,6 +298,8 @@ def add_parsers(sub) -> None:
     ex.add_argument("--name", default="persmon", help="experiment name, the files' prefix")
     ex.add_argument("--period", type=float, default=180.0,
                     help="sim s between timeresults rows (patrolling_sim's TIMEOUT_WRITE_RESULTS)")
+    ex.add_argument("--interference-distance", type=float, default=None, metavar="D",
+                    help="robots within D map units interfere (default 2, the peer's INTERFERENCE_DISTANCE)")
     ex.set_defaults(func=cmd_export)
 
 
@@ -295,6 +312,7 @@ def cmd_evaluate_bag(args) -> int:
 def cmd_export(args) -> int:
     run = read_run(args.run)
     out = args.output or str(Path(args.run) / "patrolling_sim")
-    for p in export_patrolling_sim(run_instance(run, args.instance), run, out, args.name, args.period):
+    for p in export_patrolling_sim(run_instance(run, args.instance), run, out, args.name, args.period,
+                                   args.interference_distance):
         print(f"wrote {p}")
     return 0

@@ -91,7 +91,8 @@ def patrol_nodes(
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     base = motion == "base"
     irsim = base and (base_params or {}).get("engine") == "irsim"  # one base_sim for all robots
-    step_on_clock = pace == "lockstep" and kind == "walks" and not base  # ideal walk robots on a lockstep clock
+    # ideal walk and reactive robots on a lockstep clock step on it
+    step_on_clock = pace == "lockstep" and kind in ("walks", "reactive") and not base
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
@@ -129,13 +130,15 @@ def patrol_nodes(
                                   "visit_batch": int(visit_batch)}
         if base:
             params.update(motion="base", initial_pose=True)
-        elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)
+        elif kind in ("walks", "reactive"):  # (Markov robots keep their default step: token passing runs on it)
             params["tick"] = float(robot_tick)
             if step_on_clock:  # step when the clock jumps; the timer only retries and beats
                 params.update(step_on_clock=True, tick=max(float(robot_tick), LOCKSTEP_TICK))
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
         # (the robots' sensor), estimator, viz, recorder
         params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))
+        if kind == "reactive" and algorithm == "hpcc":  # global knowledge: the other robots read the visits too
+            params["visit_readers"] += robots - 1
         params.update((robot_params or {}).get(k, {}))
         ns = f"robot_{k}" if base else ""
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))

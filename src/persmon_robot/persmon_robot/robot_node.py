@@ -29,6 +29,7 @@ from persmon_planner.plans import plan_to_chains, plan_to_walks
 from .base_motion import stamp_s
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
 from .pose import interpolate, next_visit, yaw_quaternion
+from .reactive_role import ReactiveBase, ReactiveRole
 from .token_ring import check_payload
 
 
@@ -51,7 +52,10 @@ class RobotNode(Node):
     ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz).
     ``step_on_clock``: also step on every /clock message that moves time (for a lockstep clock, which
     publishes only when time moves: the robot answers a jump at once instead of at its next tick, so
-    ``tick`` can be long and an idle team costs the machine few wake-ups)."""
+    ``tick`` can be long and an idle team costs the machine few wake-ups).
+    ``comm_loss``, ``comm_delay``, ``comm_range``: the comm model applied on receipt to what robots tell
+    each other (reactive plans' team messages, the distributed algorithm's heartbeats and tokens; see
+    persmon_robot.reactive_role, which also follows ``reactive`` plans)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -105,10 +109,9 @@ class RobotNode(Node):
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.base = None
+        self.reactive = ReactiveRole(self)
         if self.motion_mode == "base":
-            from .base_motion import BaseMotion
-
-            self.base = BaseMotion(self)
+            self.base = ReactiveBase(self)  # BaseMotion for walk and Markov plans, one goal at a time for reactive
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
         subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos())
         # the robot's sensor (the world node in simulation, a sensor node on a real robot; README "Sensors")
@@ -171,6 +174,9 @@ class RobotNode(Node):
             return
         if any(pid == plan.plan_id for _, _, pid in self.segments):
             return  # duplicate of a plan already taken
+        if plan.kind == "reactive":
+            self.reactive.on_plan(plan)
+            return
         walk = chain = None
         if plan.kind == "walks":
             walk = plan_to_walks(self.inst, plan).get(self.robot_id)
@@ -226,12 +232,21 @@ class RobotNode(Node):
     def on_token(self, msg: Token) -> None:
         if self.agent is not None and msg.sender != self.robot_id and not self.silent():
             check_payload(msg.op, msg.payload, self.inst.n)  # MessageError before the agent sees it
-            self.send_tokens(self.agent.on_message(msg, now_s(self)))
+            # through the comm model (comm_loss / comm_delay / comm_range), as the robot receives it
+            self.reactive.admit(msg.sender, now_s(self),
+                                lambda: self.agent is not None and self.send_tokens(
+                                    self.agent.on_message(msg, now_s(self))))
 
     def on_status(self, st: Status) -> None:
-        """Heartbeats tell the agent who is alive; new parameters (psi, duration scales) restart it."""
+        """Heartbeats tell the agent who is alive (through the comm model); new parameters (psi, duration
+        scales) restart it."""
+        self.reactive.on_status(st)
         if st.event == "alive" and isinstance(st.data.get("robot"), int):
-            self.beats[st.data["robot"]] = st.time
+            r = st.data["robot"]
+            if r == self.robot_id:
+                self.beats[r] = st.time
+            else:
+                self.reactive.admit(r, now_s(self), lambda: self.beats.__setitem__(r, st.time))
         elif st.event == "params" and isinstance(st.data.get("psi"), dict) and self.agent is not None:
             from persmon_planner.online import with_arrivals, with_duration_scales
 
@@ -355,6 +370,7 @@ class RobotNode(Node):
         self.flush_reports()
         if self.fail_at and t >= self.fail_at:
             return  # fallen silent (failure injection)
+        self.reactive.step_link(t)
         self.step_agent(t)
         # at most one heartbeat every heartbeat_wall wall s too (a fast clock would otherwise make the
         # planner and the monitor read hundreds a second); distributed robots judge each other by
@@ -370,6 +386,7 @@ class RobotNode(Node):
                                  "matrix": pol.matrix.tolist()}
             if self.base is not None:
                 data.update(self.base.heartbeat_data(t))
+            data.update(self.reactive.heartbeat_data(t))
             publish_json(self, self.status_pub, Status(event="alive", time=t, data=data))
         if self.base is not None:  # the base reports the visits; the plan only schedules them
             self.base.step(t)
@@ -382,6 +399,13 @@ class RobotNode(Node):
                 self.segments.pop(0)
             return
         if t <= self.t_done or not self.segments:
+            self.report_progress(t)
+            return
+        if self.reactive.active:  # ideal motion, reactive plan: arrivals and decisions up to t
+            self.reactive.step(t)
+            self.t_done = t
+            self.flush()
+            self.publish_pose(t)
             self.report_progress(t)
             return
         for k, (s, motion, pid) in enumerate(self.segments):
@@ -410,8 +434,12 @@ class RobotNode(Node):
         if self.pose_period <= 0 or self.last_vertex is None or wall - self.last_pose < self.pose_period:
             return
         self.last_pose = wall
-        motion = self.motion_at(t)
-        nxt = None if motion is None else next_visit(motion, t, 10 * float(self.inst.distance.max()) + 1.0)
+        ideal = self.reactive.ideal if self.reactive.active else None
+        if ideal is not None:
+            nxt = (ideal.next_vertex, ideal.next_time)
+        else:
+            motion = self.motion_at(t)
+            nxt = None if motion is None else next_visit(motion, t, 10 * float(self.inst.distance.max()) + 1.0)
         x, y, self.heading = interpolate(self.inst.xy, (self.last_vertex, self.last_depart), nxt, t, self.heading)
         msg = PoseStamped()
         msg.header.stamp = self.get_clock().now().to_msg()

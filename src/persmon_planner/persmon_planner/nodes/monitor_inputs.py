@@ -28,6 +28,7 @@ class MonitorInputs:
     markov: bool
     predicted: dict[str, Any]
     attack_results: list[dict[str, Any]]
+    field: Any
 
     def on_visit(self, v: Visit) -> None:
         if self.inst is None or self.tracker is None:
@@ -37,6 +38,7 @@ class MonitorInputs:
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
         self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
+        self.field.add(pos, v.arrive, v.depart, v.robot)
         self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_visits(self, msg: Visit | Visits) -> None:
@@ -58,8 +60,10 @@ class MonitorInputs:
         except InstanceError as exc:
             raise MessageError(f"visits: {exc}") from None
         add = self.tracker.add
+        fadd = self.field.add
         for p, v in zip(pos, vs):
             add(p, v.arrive, v.depart, v.robot, v.plan_id)
+            fadd(p, v.arrive, v.depart, v.robot)
         self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
 
     def on_report(self, r: DetectionReport) -> None:

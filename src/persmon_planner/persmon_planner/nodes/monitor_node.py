@@ -64,7 +64,10 @@ class MonitorNode(MonitorInputs, Node):
     loss detection (persmon_planner.liveness, nodes/liveness_ros):
     ``lease``, ``stuck_timeout``, ``join_timeout`` (wall s), ``loss_timeout`` (sim s; 0 = from the plan),
     ``replan``, ``replan_window`` (wall s), ``expected_lag`` and ``replan_delay`` (sim s); ``history`` (sim s
-    of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold)."""
+    of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold);
+    the field's metrics in ``summary.json`` (persmon_planner.field_metrics): ``interference_distance``
+    (map units; default 2, the peer's), ``interference_dt`` (sim s between position samples; 0 = from the
+    speeds), ``field_period`` (wall s between recomputations while running; the final summary is exact)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_monitor"), **kwargs)
@@ -86,6 +89,11 @@ class MonitorNode(MonitorInputs, Node):
         self.live = monitor_liveness(self)
         self.watch = self.live.watch
         self.files = ms.VisitFiles(self.output_dir, self.declare_parameter("history", 20000.0).value)
+        from ..field_metrics import INTERFERENCE_DISTANCE, FieldLog
+
+        self.field = FieldLog(float(self.declare_parameter("interference_distance", INTERFERENCE_DISTANCE).value),
+                              float(self.declare_parameter("interference_dt", 0.0).value),
+                              float(self.declare_parameter("field_period", 5.0).value))
         self.last_emit = 0.0
         self.status_log: list[dict[str, Any]] = []
         self.recovery: dict[str, Any] | None = None
@@ -194,7 +202,7 @@ class MonitorNode(MonitorInputs, Node):
         if self.end.due(now):
             self.last_report = -math.inf  # the final report goes out now
         if self.output_dir and self.live.settled(now):
-            self.write_outputs(now)  # the clock stopped and every visit is in: the final state, on disk
+            self.write_outputs(now, final=True)  # the clock stopped and every visit is in: the final state, on disk
         if now - self.last_report >= self.report_period:
             self.last_report = now
             if self.tracker is not None:
@@ -208,7 +216,17 @@ class MonitorNode(MonitorInputs, Node):
                 if self.output_dir and time.monotonic() - self.last_write >= self.write_period:
                     self.write_outputs(now, rep)
 
-    def summary(self, now: float, rep: LatencyReport | None = None) -> dict[str, Any]:
+    def field_metrics(self, now: float, final: bool) -> dict[str, Any]:
+        """``idleness`` and ``interferences`` (persmon_planner.field_metrics) from the first plan's start."""
+        if self.inst is None or not self.plans:
+            return {"idleness": None, "interferences": None}
+        try:
+            return self.field.metrics(self.inst, float(self.plans[0].get("start_time", 0.0)), now, force=final)
+        except ValueError as exc:  # e.g. a visit of a vertex the instance has no longer
+            self.get_logger().warning(f"monitor: field metrics: {exc}", throttle_duration_sec=5.0)
+            return {"idleness": None, "interferences": None}
+
+    def summary(self, now: float, rep: LatencyReport | None = None, final: bool = False) -> dict[str, Any]:
         rep = rep or self.report(now)
         det = self.detections(now)
         rec = None if self.recovery is None or self.tracker is None or self.plan is None else ms.recovery_stats(
@@ -218,13 +236,14 @@ class MonitorNode(MonitorInputs, Node):
                 "plan": self.plan.to_dict() if self.plan else None, "detections": det.data if det else None,
                 "status": self.status_log, "attacks": self.attack_results, "distributed": self.view.stats,
                 "recovery": rec, "liveness": self.live.summary(now), "plans": self.plans,
-                "input": guard(self).summary(), "domain": self.domain.summary()}
+                "input": guard(self).summary(), "domain": self.domain.summary(),
+                **self.field_metrics(now, final)}
 
-    def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:
+    def write_outputs(self, now: float, rep: LatencyReport | None = None, final: bool = False) -> None:
         self.last_write = time.monotonic()
         out = Path(self.output_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(self.summary(now, rep), indent=1) + "\n")
+        (out / "summary.json").write_text(json.dumps(self.summary(now, rep, final), indent=1) + "\n")
         if self.tracker is not None and self.inst is not None:
             self.files.write(self.tracker, self.inst.ids)
 
@@ -232,7 +251,7 @@ class MonitorNode(MonitorInputs, Node):
         now = now_s(self)
         rep = self.report(now)
         if self.output_dir:
-            self.write_outputs(now, rep)
+            self.write_outputs(now, rep, final=True)
         if rep is not None:
             log_at_shutdown(self, f"monitor summary at t={now:g}: {len(self.tracker)} visits, max latency "
                                   f"{rep.max_latency}, violations {rep.violations}")

@@ -28,7 +28,11 @@ class PlannerNode(Node):
     the first plan keeps every vertex's violation probability under it, latency.robustness, and re-plans
     after a loss keep the model, see :meth:`replan_robust`) with ``speed_cv``, ``stop_rate``,
     ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
-    of ``persmon plan``) as the first plan instead of planning."""
+    of ``persmon plan``) as the first plan instead of planning.
+    Reactive plans (``kind`` ``reactive``, inferred from an ``algorithm`` that names one of the field's strategies,
+    persmon_planner.strategies): ``robots`` robots (0: 1) at start vertices spread by ``spread_starts`` (``seed``),
+    ``params`` (a JSON object: the strategy's parameters); a loss re-plans nothing (the robots go on with the
+    team the monitor reports)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("persmon_planner", **kwargs)
@@ -48,6 +52,8 @@ class PlannerNode(Node):
         self.stop_mean = float(self.declare_parameter("stop_mean", 0.0).value)
         self.risk_runs = int(self.declare_parameter("risk_runs", 1000).value)
         self.plan_file = str(self.declare_parameter("plan_file", "").value)  # publish this walk plan first
+        self.params_json = str(self.declare_parameter("params", "{}").value)  # reactive: the strategy's parameters
+        self.kind = self.reactive_kind(self.kind, self.algorithm)
         self.inst_pub = self.create_publisher(String, topics.INSTANCE, latched_qos())
         self.plan_pub = self.create_publisher(String, topics.PLAN, latched_qos())
         self.status_sub = subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
@@ -56,6 +62,51 @@ class PlannerNode(Node):
         self.plan_id = 0
         self.agreed: dict[int, tuple[int, Any]] = {}  # robot -> (version, MarkovPolicy) its heartbeats report
         self.load_and_plan()
+
+    @staticmethod
+    def reactive_kind(kind: str, algorithm: str) -> str:
+        """``reactive`` for a strategy's name (with ``kind`` walks, the default, or reactive); ValueError naming
+        the field on a mismatch."""
+        from ..strategies import REACTIVE_ALGORITHMS
+
+        if algorithm in REACTIVE_ALGORITHMS:
+            if kind not in ("walks", "reactive"):
+                raise ValueError(f"algorithm: {algorithm!r} is a reactive strategy, not a {kind!r} planner "
+                                 f"(kind: 'reactive' or leave it unset)")
+            return "reactive"
+        if kind == "reactive":
+            raise ValueError(f"algorithm: kind 'reactive' needs one of {', '.join(REACTIVE_ALGORITHMS)}, "
+                             f"got {algorithm!r}")
+        if kind not in ("walks", "markov"):
+            raise ValueError(f"kind: expected 'walks', 'markov' or 'reactive', got {kind!r}")
+        return kind
+
+    def reactive_plan(self, robot_ids: list[int] | None, start_time: float) -> Plan:
+        """Start vertices spread over the graph (strategies.spread_starts, ``seed``) unless ``params`` gives
+        ``start`` (one vertex position per robot, in id order)."""
+        import json
+
+        from ..plans import reactive_to_plan
+        from ..strategies import spread_starts
+
+        try:
+            params = json.loads(self.params_json or "{}")
+        except ValueError as exc:
+            raise ValueError(f"params: not a JSON object ({exc})") from None
+        if not isinstance(params, dict):
+            raise ValueError("params: expected a JSON object")
+        ids = robot_ids if robot_ids is not None else list(range(1))
+        given = params.get("start")
+        if given is not None:
+            if (not isinstance(given, list) or len(given) != len(ids)
+                    or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v < self.inst.n for v in given)):
+                raise ValueError(f"params.start: expected {len(ids)} vertex positions 0..{self.inst.n - 1}")
+            starts = list(given)
+        else:
+            starts = spread_starts(self.inst, len(ids), self.seed)
+        return reactive_to_plan(self.inst, self.algorithm, dict(zip(ids, starts)), params=params,
+                                info={"algorithm": self.algorithm, "seed": self.seed}, plan_id=self.plan_id,
+                                start_time=start_time)
 
     # ------------------------------------------------------------------ planning
     def load_and_plan(self) -> None:
@@ -90,6 +141,8 @@ class PlannerNode(Node):
         assert self.inst is not None
         n_robots = None if robot_ids is None else len(robot_ids)
         try:
+            if self.kind == "reactive":
+                return self.reactive_plan(robot_ids, start_time)
             if self.kind == "markov":
                 from ..stochastic.api import evaluate_markov, plan_markov
 
@@ -163,6 +216,10 @@ class PlannerNode(Node):
         start = float(start)
         if self.plan is not None and sorted(r.robot for r in self.plan.robots) == sorted(ids):
             return  # nothing changed (e.g. a duplicate request)
+        if self.kind == "reactive":
+            self.get_logger().info(f"reactive plan: robots {sorted(ids)} go on without a new plan "
+                                   f"({st.data.get('reason', '')})")
+            return
         self.get_logger().info(f"re-planning for robots {sorted(ids)} from t={start:g} ({st.data.get('reason', '')})")
         plan = self.replan_for(sorted(ids), start)
         # planning took simulated time (a Monte Carlo under a fast clock): keep the lead the request gave

@@ -86,8 +86,10 @@ class VizNode(Node):
         if plan.kind == "walks":
             self.supports = {rid: mk.walk_support(expand(self.inst, w).vertex.tolist())
                              for rid, w in plan_to_walks(self.inst, plan).items()}
-        else:
+        elif plan.kind == "markov":
             self.supports = {rid: mk.chain_support(vs, P) for rid, (vs, P) in plan_to_chains(self.inst, plan).items()}
+        else:  # reactive: no fixed support, the robots choose as they go
+            self.supports = {}
         self.agent_versions = {}
         self.static_dirty = True
 

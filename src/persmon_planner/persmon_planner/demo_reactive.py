@@ -1,0 +1,104 @@
+"""``persmon demo --algorithm <strategy>``: one of the field's reactive strategies on persmon's nodes.
+
+The planner publishes a ``reactive`` plan (start vertices, strategy, parameters); every robot decides
+its next vertex on arrival (persmon_robot.reactive_role) and talks to the team on ``/persmon/team``
+through its comm model (``--comm-loss``, ``--comm-delay``, ``--comm-range``); the monitor measures the
+field's idleness and interferences (``summary.json``).  ``--attrition T1,T2,...`` stops the lowest-id
+remaining robot at each time; the others go on with the team the monitor reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .demo import _key_path, comm_params, pace_args, prepare_record, print_input, run_processes, want_viz
+from .scenario import patrol_nodes
+
+
+def strategy_params(args: argparse.Namespace) -> dict:
+    try:
+        p = json.loads(args.strategy_params or "{}")
+    except ValueError as exc:
+        raise ValueError(f"--strategy-params: not JSON ({exc})") from None
+    if not isinstance(p, dict):
+        raise ValueError("--strategy-params: expected a JSON object")
+    return p
+
+
+def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
+    from .strategies import REACTIVE_ALGORITHMS
+
+    if args.algorithm not in REACTIVE_ALGORITHMS:
+        raise ValueError(f"--algorithm: --kind reactive needs one of {', '.join(REACTIVE_ALGORITHMS)}, "
+                         f"got {args.algorithm!r}")
+    if args.motion == "ideal" and (args.speed_cv or args.stop_rate or args.stop_mean):
+        raise ValueError("--speed-cv/--stop-rate/--stop-mean: only with --motion base")
+    if args.motion == "ideal" and args.engine != "kinematic":
+        raise ValueError("--engine: only with --motion base")
+    if args.risk:
+        raise ValueError("--risk: for walk plans; a reactive strategy plans no walks")
+    if args.distributed or args.online:
+        raise ValueError("--distributed/--online: for Markov plans")
+    if args.engine == "irsim":
+        import importlib.util
+
+        if importlib.util.find_spec("irsim") is None:
+            raise ValueError("--engine irsim: needs the ir-sim package (pip install ir-sim), which is not installed")
+    robots = args.robots or 2
+    duration = args.duration or 3600.0
+    out = Path(args.out)
+    comm = comm_params(args)
+    sp = strategy_params(args)
+    rp = {}
+    for k in range(robots):
+        rp[k] = dict(comm)
+        if args.motion == "base":
+            rp[k]["stall_timeout"] = max(60.0, 2 * (args.speed or 1000.0))
+    base_params = {"speed_cv": float(args.speed_cv), "stop_rate": float(args.stop_rate),
+                   "stop_mean": float(args.stop_mean), "engine": args.engine}
+    specs = patrol_nodes(robots=robots, instance=inst_path, kind="reactive", algorithm=args.algorithm,
+                         speed=args.speed, stop_at=duration, output_dir=str(out.resolve()),
+                         report_period=duration / 20, **pace_args(args), motion=args.motion, base_params=base_params,
+                         planner_params={"params": json.dumps(sp)}, robot_params=rp,
+                         monitor_params={"interference_distance": float(args.interference_distance)},
+                         team_key_file=_key_path(args), record=prepare_record(args, out), viz=want_viz(args))
+    print(f"persmon demo: {inst.name} ({inst.n} vertices), reactive {args.algorithm}, {robots} robots, "
+          f"{duration:g} sim s at {args.speed or 'max'}x, motion {args.motion}"
+          + (f" (speed_cv {args.speed_cv:g})" if args.motion == "base" else "")
+          + f"; comm loss {comm['comm_loss']:g} delay {comm['comm_delay']:g} range {comm['comm_range']:g}"
+          + (f"; attrition at {', '.join(f'{t:g}' for t in args.attrition)}" if args.attrition else "")
+          + f"; {len(specs)} processes", flush=True)
+    code, s = run_processes(args, specs, out, robots)
+    if s is None:
+        return code or 1
+    print_input(s)
+    print_idleness(s)
+    for st in s.get("status", []):
+        if st["event"] in ("robot_lost", "robot_back", "replan"):
+            print(f"monitor: t={st['time']:g} {st['event']} " + ", ".join(f"{k}={v}" for k, v in st.items()
+                                                                         if k not in ("event", "time")))
+    print(f"wrote {out / 'visits.csv'}, {out / 'summary.json'}")
+    return code
+
+
+def print_idleness(s: dict) -> None:
+    """The idleness table (per vertex mean, stddev, counted visits) and the graph's figures."""
+    idl = s.get("idleness")
+    if not idl:
+        print("monitor: no idleness block (no visits)")
+        return
+    print(f"\n{'vertex':>8} {'mean idleness':>14} {'stddev':>9} {'visits':>7}")
+    for vid, e in idl["vertices"].items():
+        print(f"{vid:>8} {e['mean']:>14.1f} {e['stddev']:>9.1f} {e['visits']:>7}")
+
+    def f(x):
+        return "-" if x is None else f"{x:.1f}"
+
+    print(f"\nidleness: avg {f(idl['avg'])}, median {f(idl['median'])}, stddev {f(idl['stddev'])}, worst avg "
+          f"{f(idl['worst_avg'])}; over all {idl['intervals']} intervals min {f(idl['min'])}, avg "
+          f"{f(idl['global_avg'])}, stddev {f(idl['global_stddev'])}, max {f(idl['max'])}; cycles {idl['cycles']}")
+    it = s.get("interferences") or {}
+    print(f"monitor: {s['visits']} visits up to t={s['time']:g}; interferences (within {it.get('distance')}): "
+          f"{it.get('count')}")
