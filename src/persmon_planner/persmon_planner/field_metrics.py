@@ -14,8 +14,9 @@ persmon's for interferences); this module feeds them from what persmon measures:
   positions: ``count`` None).  Snapshots every ``dt`` (default: the time to cover a quarter of
   ``distance`` at the fastest speed any leg needs) feed ``idleness.interference_events``: an
   encounter is a run of snapshots with the pair within ``distance`` (the peer's
-  ``INTERFERENCE_DISTANCE`` is 2 map units).  The same function serves the monitor's ``summary.json``, ``persmon export --format patrolling_sim`` (from
-  ``visits.csv``) and ``persmon evaluate`` (a walk plan's own visits), so all three agree;
+  ``INTERFERENCE_DISTANCE`` is 2 map units).  The same function serves the monitor's
+  ``summary.json``, ``persmon export --format patrolling_sim`` (from ``visits.csv``) and
+  ``persmon evaluate`` (a walk plan's own visits), so all three agree;
 * a walk plan's idleness is exact over its hyperperiod H (:func:`walk_plan_idleness`): the visits of
   one period [H, 2H) with, for each vertex, its last visit before H as the (discarded) first one, so
   every interval of the periodic pattern is counted once.
