@@ -27,6 +27,21 @@ def strategy_params(args: argparse.Namespace) -> dict:
     return p
 
 
+def reactive_pace(args: argparse.Namespace, inst) -> dict:
+    """The clock's pace; a lockstep window of at most half the shortest edge: robots decide on what they
+    have heard, and a robot may run at most the window ahead of the slowest, so a peer's message sent
+    before ``t - window`` has reached it when it decides at ``t`` (a wide window would let a robot make
+    many decisions before hearing any)."""
+    import numpy as np
+
+    pace = pace_args(args)
+    L = inst.length_matrix
+    off = ~np.eye(inst.n, dtype=bool) & np.isfinite(L) & (L > 0)
+    if off.any():
+        pace["window"] = min(pace["window"], 0.5 * float(L[off].min()))
+    return pace
+
+
 def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     from .strategies import REACTIVE_ALGORITHMS
 
@@ -58,9 +73,10 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
             rp[k]["stall_timeout"] = max(60.0, 2 * (args.speed or 1000.0))
     base_params = {"speed_cv": float(args.speed_cv), "stop_rate": float(args.stop_rate),
                    "stop_mean": float(args.stop_mean), "engine": args.engine}
+    pace = reactive_pace(args, inst)
     specs = patrol_nodes(robots=robots, instance=inst_path, kind="reactive", algorithm=args.algorithm,
                          speed=args.speed, stop_at=duration, output_dir=str(out.resolve()),
-                         report_period=duration / 20, **pace_args(args), motion=args.motion, base_params=base_params,
+                         report_period=duration / 20, **pace, motion=args.motion, base_params=base_params,
                          planner_params={"params": json.dumps(sp)}, robot_params=rp,
                          monitor_params={"interference_distance": float(args.interference_distance)},
                          team_key_file=_key_path(args), record=prepare_record(args, out), viz=want_viz(args))

@@ -33,6 +33,8 @@ class NodeSpec:
             val = ("true" if v else "false") if isinstance(v, bool) else str(v)
             if isinstance(v, str) and val == "":
                 val = "''"
+            elif isinstance(v, str) and val[:1] in "{[":  # YAML would read a JSON text as a mapping or list
+                val = "'" + val.replace("'", "''") + "'"
             out += ["-p", f"{k}:={val}"]
         return out
 
