@@ -27,6 +27,22 @@ def strategy_params(args: argparse.Namespace) -> dict:
     return p
 
 
+def arrival_radius(inst) -> float:
+    """A reactive robot leaves a vertex as soon as it has arrived, so it must not count an arrival before the
+    base is there: with the default radius (0.5) a base turning back from within it would start its next goal
+    part-way along the edge (and base_sim times a goal from off a vertex by its straight-line distance, not
+    the edge's length).  The kinematic base reports the exact moment it reaches a vertex: 1 % of the shortest
+    distance between two neighbours' positions."""
+    import numpy as np
+
+    xy = inst.xy
+    L = inst.length_matrix
+    i, j = np.nonzero(~np.eye(inst.n, dtype=bool) & np.isfinite(L))
+    d = np.hypot(*(xy[i] - xy[j]).T) if i.size else np.zeros(0)
+    d = d[d > 0]
+    return 0.01 * float(d.min()) if d.size else 0.01
+
+
 def reactive_pace(args: argparse.Namespace, inst) -> dict:
     """The clock's pace; a lockstep window of at most half the shortest edge: robots decide on what they
     have heard, and a robot may run at most the window ahead of the slowest, so a peer's message sent
@@ -71,6 +87,8 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
         rp[k] = dict(comm)
         if args.motion == "base":
             rp[k]["stall_timeout"] = max(60.0, 2 * (args.speed or 1000.0))
+            if args.engine == "kinematic":
+                rp[k].update(arrival_radius=arrival_radius(inst), arrive_at_rest=True)
     base_params = {"speed_cv": float(args.speed_cv), "stop_rate": float(args.stop_rate),
                    "stop_mean": float(args.stop_mean), "engine": args.engine}
     pace = reactive_pace(args, inst)

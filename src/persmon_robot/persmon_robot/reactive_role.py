@@ -248,6 +248,15 @@ class ReactiveBase(BaseMotion):
         super().__init__(node)
         self.agent = None
         self.plan_id = 0
+        # a reactive robot leaves at once: with ``arrive_at_rest`` it counts an arrival only from odometry of a
+        # base at rest (twist 0; base_sim reports the exact moment it reaches a goal so), not while passing
+        # within ``arrival_radius``: a goal sent while the base is still moving starts off the vertex
+        self.at_rest_only = bool(node.declare_parameter("arrive_at_rest", False).value)
+        self.moving = False
+
+    def on_odom(self, msg) -> None:
+        self.moving = abs(float(msg.twist.twist.linear.x)) > 0.0
+        super().on_odom(msg)
 
     def start_reactive(self, agent: Any, vertex: int, t: float, plan_id: int) -> None:
         inst = self.node.inst
@@ -282,7 +291,10 @@ class ReactiveBase(BaseMotion):
             return
         if k.travelling and k.current is not None:
             gx, gy = self.xy[k.current.vertex]
-            v = k.observe(self.pose[0], math.hypot(self.pose[1] - gx, self.pose[2] - gy))
+            d = math.hypot(self.pose[1] - gx, self.pose[2] - gy)
+            if self.at_rest_only and self.moving:
+                d = max(d, self.radius * (1 + 1e-9))  # progress, not yet an arrival
+            v = k.observe(self.pose[0], d)
             if v is not None:
                 v.depart = v.arrive  # a reactive robot does not hold
                 k.leave_at = v.arrive
