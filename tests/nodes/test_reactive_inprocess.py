@@ -14,6 +14,7 @@ from rclpy.parameter import Parameter
 from persmon_msgs_json import Plan, TeamMsg, topics
 from persmon_planner.nodes.monitor_node import MonitorNode
 from persmon_planner.nodes.planner_node import PlannerNode
+from persmon_planner.strategies import REACTIVE_ALGORITHMS
 from persmon_robot.robot_node import RobotNode
 
 from .rostest import visits_drained
@@ -62,7 +63,7 @@ def test_comm_loss_one_hears_nothing_zero_hears_everything(ros, bench_maps):
     assert Plan.from_json(json.dumps(s["plan"])).kind == "reactive"
 
 
-@pytest.mark.parametrize("algorithm", ["cr"])
+@pytest.mark.parametrize("algorithm", REACTIVE_ALGORITHMS)
 def test_reactive_robot_moves_along_edges_at_unit_speed(ros, bench_maps, algorithm):
     """Every robot's consecutive visits are neighbours, the time between them the edge's length."""
     planner, robots, monitor = start(ros, str(bench_maps / "grid.graph"), algorithm, [0.0, 0.0])

@@ -18,6 +18,7 @@ from persmon_msgs_json import Plan
 
 from .demo_processes import (  # noqa: F401 (re-exported: the demo's process API)
     _sim_time,
+    attrition_params,
     default_timeout,
     launch,
     run_processes,
@@ -195,6 +196,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     robots = args.robots or 3
     algorithm = args.algorithm or "regions"
     duration = args.duration or 4000.0
+    att = attrition_params(args, robots, duration)
     out = Path(args.out)
     specs = patrol_nodes(robots=robots, instance=inst_path, kind="markov", algorithm=algorithm,
                          objective=args.objective, speed=args.speed, stop_at=duration,
@@ -205,7 +207,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          world_params={"change_at": float(args.change_at),
                                        "change_psi_factor": float(args.change_psi),
                                        "change_duration_factor": float(args.change_duration)},
-                         robot_params={k: comm_params(args) for k in range(robots)},
+                         robot_params={k: {**comm_params(args), **att.get(k, {})} for k in range(robots)},
                          monitor_params={"interference_distance": float(args.interference_distance)},
                          team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
@@ -413,6 +415,7 @@ def run_demo(args: argparse.Namespace) -> int:
         duration = max(600.0, 3 * pattern_period(inst, pre_walks))
     out = Path(args.out)
     stall = {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0))} if args.motion == "base" else {}
+    att = attrition_params(args, robots, duration)
     base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean,
                    "engine": args.engine}
     specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
@@ -420,7 +423,7 @@ def run_demo(args: argparse.Namespace) -> int:
                          report_period=duration / (100 if args.lose_robot is not None else 20), **pace_args(args),
                          motion=args.motion, base_params=base_params, planner_params=planner_params,
                          # a base silent for 2 wall s counts as stalled, however fast the clock runs
-                         robot_params={k: {**comm_params(args), **stall} for k in range(robots)},
+                         robot_params={k: {**comm_params(args), **stall, **att.get(k, {})} for k in range(robots)},
                          monitor_params={"interference_distance": float(args.interference_distance)},
                          team_key_file=_key_path(args),
                          record=prepare_record(args, out), viz=want_viz(args))

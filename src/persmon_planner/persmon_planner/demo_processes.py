@@ -138,6 +138,30 @@ def _stop_group(procs: list[tuple[str, subprocess.Popen]], grace: float) -> None
             p.wait()
 
 
+def attrition_schedule(times: list[float], robots: int, lose_robot: int | None = None,
+                       lose_at: float | None = None) -> list[tuple[float, int]]:
+    """``--attrition``: (sim time, robot id) — at each time the lowest-id robot still running (the
+    ``--lose-robot`` victim no longer counts once it is killed, at ``lose_at``); the last robot is kept."""
+    left = list(range(robots))
+    out = []
+    lost = lose_robot is not None and lose_at is not None
+    for t in sorted(times):
+        if lost and lose_robot in left and lose_at <= t:
+            left.remove(lose_robot)
+        if len(left) <= 1:
+            break
+        out.append((float(t), left.pop(0)))
+    return out
+
+
+def attrition_params(args: argparse.Namespace, robots: int, stop_at: float) -> dict[int, dict]:
+    """Robot parameters for ``--attrition``: each victim falls silent at its time exactly (``fail_at``,
+    in sim time; the demo then also kills its process, as --lose-robot does)."""
+    lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
+    return {rid: {"fail_at": t if t > 0 else 1e-9}
+            for t, rid in attrition_schedule(getattr(args, "attrition", None) or [], robots, args.lose_robot, lose_at)}
+
+
 class _Terminated(Exception):
     """SIGTERM/SIGHUP to the demo: unwinds like an exception so the nodes are stopped on the way out."""
 
@@ -181,7 +205,7 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
         victim = next(p for name, p in procs if name == f"persmon_robot_{args.lose_robot}")
     stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
     lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
-    attrition = list(getattr(args, "attrition", None) or [])  # sorted sim times
+    attrition = attrition_schedule(getattr(args, "attrition", None) or [], robots, args.lose_robot, lose_at)
     stopped: set = set()
     t0 = time.monotonic()
     while clock.poll() is None:
@@ -189,18 +213,13 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
             victim.kill()
             stopped.add(victim)
             print(f"persmon demo: killed robot {args.lose_robot} at t~{_sim_time(out):g}", flush=True)
-        while attrition and _sim_time(out) >= attrition[0]:
-            t_a = attrition.pop(0)
-            left = [(int(n.rsplit("_", 1)[1]), p) for n, p in procs
-                    if n.startswith("persmon_robot_") and p.poll() is None and p not in stopped]
-            if len(left) <= 1:
-                print(f"persmon demo: --attrition at {t_a:g}: only {len(left)} robot left; it keeps going",
-                      flush=True)
-                continue
-            rid, p = min(left, key=lambda x: x[0])
+        while attrition and _sim_time(out) >= attrition[0][0]:  # silent since its time (fail_at); now gone too
+            t_a, rid = attrition.pop(0)
+            p = next(p for name, p in procs if name == f"persmon_robot_{rid}")
             p.kill()
             stopped.add(p)
-            print(f"persmon demo: attrition at {t_a:g}: stopped robot {rid} at t~{_sim_time(out):g}", flush=True)
+            print(f"persmon demo: attrition at {t_a:g}: stopped robot {rid} (silent since t={t_a:g}, process killed "
+                  f"at t~{_sim_time(out):g})", flush=True)
         if time.monotonic() - t0 > args.timeout:
             speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
             print(f"persmon demo: timed out after {args.timeout:g} wall s at simulated t~{_sim_time(out):g} of "

@@ -82,9 +82,12 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     out = Path(args.out)
     comm = comm_params(args)
     sp = strategy_params(args)
+    from .demo_processes import attrition_params
+
+    att = attrition_params(args, robots, duration)
     rp = {}
     for k in range(robots):
-        rp[k] = dict(comm)
+        rp[k] = {**comm, **att.get(k, {})}
         if args.motion == "base":
             rp[k]["stall_timeout"] = max(60.0, 2 * (args.speed or 1000.0))
             if args.engine == "kinematic":

@@ -63,6 +63,7 @@ class ClockNode(Node):
         self.pace = str(self.declare_parameter("pace", "free").value)
         self.window = float(self.declare_parameter("window", 100.0).value)
         self.participants = int(self.declare_parameter("participants", 0).value)
+        self.all_heard = False
         self.lease = float(self.declare_parameter("lease", DEFAULT_LEASE).value)
         self.stall_timeout = float(self.declare_parameter("stall_timeout", 10.0).value)
         self.drain_timeout = float(self.declare_parameter("drain_timeout", 30.0).value)
@@ -118,8 +119,10 @@ class ClockNode(Node):
         dt, self.last_wall = wall - self.last_wall, wall
         if self.pace == "free":
             return self.sim_now()
-        if self.heard() < self.participants:
-            return self.t
+        if not self.all_heard:  # before time starts moving, every participant once; a lost one later does not
+            if self.heard() < self.participants:  # stop time for the rest (lockstep_target leaves it out)
+                return self.t
+            self.all_heard = True
         target = lockstep_target(self.t, self.reporters, self.window, wall, self.stall_timeout)
         return target if self.speed == 0 else min(self.t + self.speed * dt, target)
 
