@@ -148,10 +148,12 @@ def test_export_patrolling_sim_layout(run, tmp_path):
     assert len(idl_lines) - 1 == len(visits)
     last: dict[int, float] = {}
     want_rows, vals = [], []
+    # the Interferences column: encounters so far, those the monitor's summary counted (field_metrics)
+    meets = [e[0] for e in json.loads((run / "summary.json").read_text())["interferences"]["events"]]
     for v in visits:  # recomputed here from the monitor's visits.csv
         k = inst.ids.index(type(inst.ids[0])(v["vertex"]))
         a = float(v["arrive"])
-        want_rows.append(f"{a:.1f};{v['robot']};{k};{a - last.get(k, 0.0):.1f};0")
+        want_rows.append(f"{a:.1f};{v['robot']};{k};{a - last.get(k, 0.0):.1f};{sum(1 for m in meets if m <= a)}")
         vals.append(a - last.get(k, 0.0))
         last[k] = a
     assert Counter(idl_lines[1:]) == Counter(want_rows)
@@ -170,7 +172,7 @@ def test_export_patrolling_sim_layout(run, tmp_path):
             if x < want_min or want_min < 0.1:
                 want_min = x
         assert float(mn) == pytest.approx(want_min, abs=0.05)
-        assert intf == "0" and float(t) % 180 == 0
+        assert int(intf) == sum(1 for m in meets if m <= float(t)) and float(t) % 180 == 0
 
 
 @pytest.fixture(scope="module")
