@@ -147,3 +147,23 @@ def test_interferences_need_positions():
     inst = line(3, xy=False)
     out = interference_summary(inst.xy, [0, 1], [0, 0], [0.0, 0.0], [0.0, 0.0])
     assert out["count"] is None and "no distinct" in out["reason"]
+
+
+def test_persmon_evaluate_adds_the_idleness_block_for_walks(tmp_path, capsys):
+    """``persmon evaluate`` of a walk plan: the latency table as before, beside the idleness block."""
+    from persmon_planner.cli import main
+    from persmon_planner.instance import save_instance
+    from persmon_planner.plans import walks_to_plan
+
+    inst = line(3)
+    save_instance(inst, tmp_path / "line.json")
+    (tmp_path / "plan.json").write_text(walks_to_plan(inst, [TimedWalk([0, 1, 2, 1], [0.0] * 4, 0.0)]).to_json())
+    assert main(["evaluate", str(tmp_path / "line.json"), str(tmp_path / "plan.json")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["latency"] == {"0": 4.0, "1": 2.0, "2": 4.0} and out["max_latency"] == 4.0
+    assert out["idleness"]["avg"] == pytest.approx(10 / 3) and out["interferences"]["count"] == 0
+    reactive = reactive_to_plan(inst, "hcr", {0: 0})
+    (tmp_path / "r.json").write_text(reactive.to_json())
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "line.json"), str(tmp_path / "r.json")]) != 0
+    assert "plan: a reactive plan decides as it goes" in capsys.readouterr().err

@@ -105,6 +105,9 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     c.add_argument("--comm-delay", type=float, default=0.0, metavar="S", help="sim s before a robot acts on it")
     c.add_argument("--comm-range", type=float, default=0.0, metavar="D",
                    help="a robot hears another only within D map units (0: unlimited)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="reactive strategies: the start vertices' spread and every robot's tie-break and comm-loss "
+                        "streams (robot k: seed * 100 + k)")
     p.add_argument("--strategy-params", default="{}", metavar="JSON",
                    help="reactive strategies: their parameters, a JSON object (docs/strategies.md)")
     p.add_argument("--interference-distance", type=float, default=2.0, metavar="D",

@@ -96,6 +96,7 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                    "stop_mean": float(args.stop_mean), "engine": args.engine}
     pace = reactive_pace(args, inst)
     specs = patrol_nodes(robots=robots, instance=inst_path, kind="reactive", algorithm=args.algorithm,
+                         seed=int(getattr(args, "seed", 0) or 0),
                          speed=args.speed, stop_at=duration, output_dir=str(out.resolve()),
                          report_period=duration / 20, **pace, motion=args.motion, base_params=base_params,
                          planner_params={"params": json.dumps(sp)}, robot_params=rp,
