@@ -76,3 +76,27 @@ def test_reactive_robot_moves_along_edges_at_unit_speed(ros, bench_maps, algorit
         assert seq[0] == (0.0, monitor.inst.idx(planner.plan.robots[rid].start))
         for (a0, u), (a1, w) in zip(seq, seq[1:]):
             assert a1 - a0 == pytest.approx(L[u, w]), (u, w)
+
+
+def test_heartbeats_and_tokens_of_the_distributed_algorithm_go_through_the_comm_model(ros):
+    """The link of the chapter-4 agents: comm_loss 1 drops every heartbeat and token, comm_delay holds them."""
+    from persmon_msgs_json import Status
+
+    lossy = ros.add(RobotNode(context=ros.context, node_name="robot_0", parameter_overrides=[
+        P("robot_id", 0), P("distributed", True), P("comm_loss", 1.0)]))
+    late = ros.add(RobotNode(context=ros.context, node_name="robot_1", parameter_overrides=[
+        P("robot_id", 1), P("distributed", True), P("comm_delay", 5.0)]))
+    ros.step(1.0)
+    for node in (lossy, late):
+        node.on_status(Status(event="alive", time=1.0, data={"robot": 2}))
+    assert 2 not in lossy.beats and lossy.reactive.link_dropped >= 1  # (robot 1's own heartbeats too)
+    assert 1 not in lossy.beats  # what robot 1 published on /persmon/status never reached robot 0
+    assert 2 not in late.beats  # due at 1 + 5
+    late.reactive.step_link(5.9)
+    assert 2 not in late.beats
+    late.reactive.step_link(6.0)
+    assert late.beats[2] == 1.0
+    got, before = [], lossy.reactive.link_dropped
+    for _ in range(50):
+        lossy.reactive.admit(3, 1.0, lambda: got.append(1))  # a token from robot 3
+    assert got == [] and lossy.reactive.link_dropped == before + 50
