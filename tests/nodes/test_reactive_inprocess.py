@@ -41,20 +41,24 @@ def test_comm_loss_one_hears_nothing_zero_hears_everything(ros, bench_maps):
     wire = ros.listen(topics.TEAM, qos=__import__("persmon_msgs_json.ros", fromlist=["x"]).stream_qos())
     planner, robots, monitor = start(ros, str(bench_maps / "grid.graph"), "cr", [0.0, 0.0, 1.0])
     ros.run_clock(1500.0, dt=25.0, settle=visits_drained(robots, monitor))
-    sent = {}
-    for doc in wire:
-        m = TeamMsg.from_json(doc)
-        sent[m.sender] = sent.get(m.sender, 0) + 1
-    assert all(sent.get(k, 0) > 5 for k in range(3)), sent
+    sent = {k: r.reactive.sent for k, r in enumerate(robots)}  # what each published on /persmon/team
+    assert all(n > 5 for n in sent.values()), sent
+
+    def others(k):
+        return sum(n for s, n in sent.items() if s != k)
+
+    # every message of the others reaches each node (and the test's own reader), in flight ones included
+    assert ros.spin_until(lambda: all(r.reactive.agent.received == others(k) for k, r in enumerate(robots))
+                          and len(wire) == sum(sent.values()), timeout=30), (
+        [r.reactive.agent.stats() for r in robots], sent, len(wire))
+    assert {TeamMsg.from_json(d).sender for d in wire} == {0, 1, 2}
     for k, r in enumerate(robots):
         st = r.reactive.agent.stats()
-        others = sum(n for s, n in sent.items() if s != k)
-        assert st["received"] == others, (k, st, sent)  # every message of the others reached the node
         if k == 2:
-            assert st["dropped"] == others and st["delivered"] == 0 and st["queued"] == 0, st
+            assert st["dropped"] == others(k) and st["delivered"] == 0 and st["queued"] == 0, st
             assert r.reactive.agent.strategy.visits_heard == 0
         else:
-            assert st["dropped"] == 0 and st["delivered"] + st["queued"] == others, st
+            assert st["dropped"] == 0 and st["delivered"] + st["queued"] == others(k), st
             assert r.reactive.agent.strategy.visits_heard == st["delivered"]  # every one was a visit (cr)
     # the monitor got every visit (measurement is not filtered) and its idleness block is there
     s = monitor.summary(ros.t, final=True)
