@@ -65,6 +65,7 @@ class ClockNode(DescribedNode):
         self.pace = str(self.declare_parameter("pace", "free").value)
         self.window = float(self.declare_parameter("window", 100.0).value)
         self.participants = int(self.declare_parameter("participants", 0).value)
+        self.all_heard = False
         self.lease = float(self.declare_parameter("lease", DEFAULT_LEASE).value)
         self.stall_timeout = float(self.declare_parameter("stall_timeout", 10.0).value)
         self.drain_timeout = float(self.declare_parameter("drain_timeout", 30.0).value)

@@ -30,6 +30,7 @@ class MonitorInputs:
     markov: bool
     predicted: dict[str, Any]
     attack_results: list[dict[str, Any]]
+    field: Any
 
     def on_visit(self, v: Visit) -> None:
         check_visits(self, [v], None, plan_robots(self))  # times within the horizon, a robot of the plan
@@ -40,6 +41,7 @@ class MonitorInputs:
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
         self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
+        self.field.add(pos, v.arrive, v.depart, v.robot)
         self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_visits(self, msg: Visit | Visits) -> None:
@@ -62,8 +64,10 @@ class MonitorInputs:
         except InstanceError as exc:
             raise MessageError(f"visits: {exc}") from None
         add = self.tracker.add
+        fadd = self.field.add
         for p, v in zip(pos, vs):
             add(p, v.arrive, v.depart, v.robot, v.plan_id)
+            fadd(p, v.arrive, v.depart, v.robot)
         self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
 
     def on_report(self, r: DetectionReport) -> None:
