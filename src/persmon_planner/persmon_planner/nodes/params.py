@@ -43,6 +43,7 @@ PARAMETERS: dict[str, str] = {
     "stop_mean": "mean halt duration in sim s (exponential)",
     "risk_runs": "Monte Carlo runs per inflation tried when planning with risk",
     "plan_file": "publish this plan (persmon plan output) instead of planning",
+    "params": "reactive plans: the strategy's parameters as a JSON object (e.g. start vertices)",
     # monitor
     "output_dir": "folder for visits.csv and summary.json ('' = none)",
     "write_period": "rewrite summary files at most every this many wall s (always at the end)",
@@ -56,6 +57,9 @@ PARAMETERS: dict[str, str] = {
     "loss_timeout": "sim s without a visit before a robot is lost (0 = from its plan: 2 g + D + 5)",
     "replan_window": "wall s over which loss and return events are debounced into one re-plan",
     "expected_lag": "sim s a robot may lag behind the monitor before it is reported behind",
+    "interference_distance": "two robots closer than this (in the instance's x, y units) interfere, once per encounter",
+    "interference_dt": "sim s between snapshots of robot positions for interferences (0 = a quarter of the time to cover the distance)",
+    "field_period": "recompute the idleness and interference metrics at most every this many wall s",
     # clock
     "pace": "free (speed x wall time) or lockstep (never more than window ahead of the slowest reporter)",
     "window": "lockstep: sim s the clock may run ahead of the slowest live reporter",
@@ -97,6 +101,11 @@ PARAMETERS: dict[str, str] = {
     "outbox_limit": "visits held while no monitor is matched",
     "step_on_clock": "step on every /clock jump (lockstep) instead of the tick timer only",
     "visit_readers": "visit readers to be matched before visits are sent",
+    "comm_loss": "probability that this robot drops a message from another robot (strategy messages, heartbeats, "
+                 "tokens; not visits to the monitor)",
+    "comm_delay": "sim s added before this robot acts on a peer's message",
+    "comm_range": "hear another robot only within this distance of their positions (0 = unlimited)",
+    "arrive_at_rest": "motion base, reactive plans: count an arrival only from odometry of a base at rest",
     "pose_period": "wall s between poses on /robot_<k>/pose",
     "arrival_radius": "motion base: distance within which a vertex counts as reached",
     "initial_pose": "motion base: send the start vertex as initial pose (false leaves AMCL alone)",
