@@ -58,7 +58,8 @@ PARAMETERS: dict[str, str] = {
     "replan_window": "wall s over which loss and return events are debounced into one re-plan",
     "expected_lag": "sim s a robot may lag behind the monitor before it is reported behind",
     "interference_distance": "two robots closer than this (in the instance's x, y units) interfere, once per encounter",
-    "interference_dt": "sim s between snapshots of robot positions for interferences (0 = a quarter of the time to cover the distance)",
+    "interference_dt": "sim s between snapshots of robot positions for interferences "
+                       "(0 = a quarter of the time to cover the distance)",
     "field_period": "recompute the idleness and interference metrics at most every this many wall s",
     # clock
     "pace": "free (speed x wall time) or lockstep (never more than window ahead of the slowest reporter)",
