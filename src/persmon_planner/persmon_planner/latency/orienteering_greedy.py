@@ -28,23 +28,29 @@ from typing import Any
 
 import numpy as np
 
-from ..routing.orienteering import EXACT_MAX, orienteering
+from ..routing.orienteering import EXACT_MAX, is_symmetric, orienteering, transpose_for
 from .greedy import next_target, partitioned_walks
 from .open_walk import EPS, OpenWalk, bisect_budget
 from .walks import TimedWalk
 
 
 def orienteering_walk(w: OpenWalk, alive: np.ndarray, *, m: float = 0.1, exact_max: int = EXACT_MAX,
-                      expire: str = "thesis", budget: str = "closed-form", stats: dict[str, Any] | None = None) -> None:
+                      expire: str = "thesis", budget: str = "closed-form", stats: dict[str, Any] | None = None,
+                      symmetric: bool | None = None, Dt: np.ndarray | None = None) -> None:
     """Grow ``w`` by Algorithm 2's inner loop until every alive vertex is on it or expired.
 
     ``budget="bisection"`` finds d by the thesis' bisection (line 10) instead of the closed form.
+    ``symmetric``, ``Dt``: whether ``w.D`` is symmetric, its transpose (None: found once here).
     """
     if expire not in ("thesis", "path"):
         raise ValueError(f"expire: expected 'thesis' or 'path', got {expire!r}")
     if budget not in ("closed-form", "bisection"):
         raise ValueError(f"budget: expected 'closed-form' or 'bisection', got {budget!r}")
     D, a = w.D, w.start
+    if symmetric is None:
+        symmetric = is_symmetric(D)
+    if Dt is None:
+        Dt = transpose_for(D)
     expired = np.zeros(len(alive), dtype=bool)
     while (alive & ~w.on & ~expired).any():
         x = w.x
@@ -66,7 +72,7 @@ def orienteering_walk(w: OpenWalk, alive: np.ndarray, *, m: float = 0.1, exact_m
         psi = 1.0 / np.maximum(s, 1e-9)
         psi = np.where(w.on, m * psi, psi)
         cand = np.nonzero(pool)[0].tolist()
-        path = orienteering(D, x, y, d, cand, psi, exact_max=exact_max)
+        path = orienteering(D, x, y, d, cand, psi, exact_max=exact_max, symmetric=symmetric, Dt=Dt)
         if stats is not None:
             stats["calls"] = stats.get("calls", 0) + 1
             stats["max_candidates"] = max(stats.get("max_candidates", 0), len(cand))
@@ -79,8 +85,9 @@ def orienteering_greedy(D: np.ndarray, r: np.ndarray, *, m: float = 0.1, exact_m
                         **kw: Any) -> tuple[list[TimedWalk], dict[str, Any]]:
     """Algorithm 2 (OrienteeringGreedy) on closure ``D`` with constraints ``r``."""
     stats: dict[str, Any] = {}
+    symmetric, Dt = is_symmetric(D), transpose_for(D)
     walks, info = partitioned_walks(
         D, r, lambda w, alive: orienteering_walk(w, alive, m=m, exact_max=exact_max, expire=expire, budget=budget,
-                                                 stats=stats), **kw)
+                                                 stats=stats, symmetric=symmetric, Dt=Dt), **kw)
     info.update(stats, m=m, exact_max=exact_max, expire=expire)
     return walks, info

@@ -17,10 +17,17 @@ Used by OrienteeringGreedy (thesis Algorithm 2, line 17), which calls it once pe
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 EXACT_MAX = 14  # measured switch point: exact DP <= ~50 ms per call up to here, see bench/README.md
 _EPS = 1e-9
+
+
+def is_symmetric(D: np.ndarray) -> bool:
+    """Whether D equals its transpose (to ``np.allclose``'s tolerance)."""
+    return bool(np.allclose(D, D.T))
 
 
 def path_length(D: np.ndarray, path: list[int]) -> float:
@@ -103,69 +110,192 @@ def orienteering_exact(D: np.ndarray, s: int, t: int, budget: float, cand: list[
     return [s] + seq[::-1] + [t]
 
 
-def _insert_greedy(D: np.ndarray, path: list[int], pool: list[int], prize: np.ndarray, budget: float,
-                   power: float = 1.0) -> list[int]:
-    """Insert pool vertices one at a time, best prize / extra length^power first, while within budget."""
+def insertion_costs(D: np.ndarray, Dt: np.ndarray, path: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``E[i, j] = D[p_i, q_j] + D[q_j, p_{i+1}] - D[p_i, p_{i+1}]``: extra length of q_j on edge i.
+
+    ``Dt`` is D transposed (D itself when D is exactly symmetric: row gathers are the fast ones).
+    """
+    a, b = path[:-1], path[1:]
+    return D[np.ix_(a, q)] + Dt[np.ix_(b, q)] - D[a, b][:, None]
+
+
+def _edge_costs(D: np.ndarray, Dt: np.ndarray, a: int, b: int, q: np.ndarray) -> np.ndarray:
+    return D[a, q] + Dt[b, q] - D[a, b]
+
+
+def transpose_for(D: np.ndarray) -> np.ndarray:
+    """D itself if exactly symmetric, else its transpose (the ``Dt`` of :func:`insertion_costs`)."""
+    return D if np.array_equal(D, D.T) else D.T
+
+
+@dataclass
+class _Inserted:
+    path: list[int]
+    length: float
+    q: np.ndarray  # pool vertices not inserted, in pool order
+    pos: np.ndarray  # their cheapest edge on ``path`` (lowest index on ties)
+    ex: np.ndarray  # and its extra length
+
+
+def _insert(D: np.ndarray, Dt: np.ndarray, path: list[int], q: np.ndarray, prize: np.ndarray, budget: float,
+            power: float = 1.0, best: tuple[np.ndarray, np.ndarray] | None = None) -> _Inserted:
+    """:func:`_insert_greedy` on a pool array, also returning the pool's final insertion state."""
     path = list(path)
+    q = np.asarray(q, dtype=np.int64)
     length = path_length(D, path)
-    pool = list(pool)
-    while pool:
-        P = np.asarray(path)
-        q = np.asarray(pool)
-        extra = D[P[:-1, None], q[None, :]] + D[q[None, :], P[1:, None]] - D[P[:-1], P[1:]][:, None]
-        pos = np.argmin(extra, axis=0)
-        ex = extra[pos, np.arange(len(q))]
-        fits = length + ex <= budget + _EPS
+    if len(q) == 0 or len(path) < 2:
+        return _Inserted(path, length, q, np.zeros(len(q), dtype=np.int64), np.full(len(q), np.inf))
+    if best is None:
+        E = insertion_costs(D, Dt, np.asarray(path), q)
+        pos = np.argmin(E, axis=0)
+        ex = E[pos, np.arange(len(q))]
+    else:
+        pos, ex = best[0].copy(), best[1].copy()
+    alive = np.ones(len(q), dtype=bool)
+    pz = prize[q]
+    limit = budget + _EPS
+    while True:
+        fits = alive & (length + ex <= limit)
         if not fits.any():
             break
-        ratio = np.where(fits, prize[q] / np.maximum(ex, 1e-12) ** power, -np.inf)
+        ratio = np.where(fits, pz / np.maximum(ex, 1e-12) ** power, -np.inf)
         b = int(np.argmax(ratio))
-        path.insert(int(pos[b]) + 1, int(q[b]))
+        e, v = int(pos[b]), int(q[b])
+        left, right = path[e], path[e + 1]
+        path.insert(e + 1, v)
         length += float(ex[b])
-        pool.pop(b)
-    return path
+        alive[b] = False
+        stale = alive & (pos == e)
+        pos[pos > e] += 1
+        keep = alive & ~stale
+        for k, (u, w) in ((e, (left, v)), (e + 1, (v, right))):
+            c = _edge_costs(D, Dt, u, w, q)
+            better = keep & ((c < ex) | ((c == ex) & (k < pos)))
+            ex = np.where(better, c, ex)
+            pos = np.where(better, k, pos)
+        if stale.any():
+            idx = np.nonzero(stale)[0]
+            E = insertion_costs(D, Dt, np.asarray(path), q[idx])
+            p = np.argmin(E, axis=0)
+            pos[idx], ex[idx] = p, E[p, np.arange(len(idx))]
+    return _Inserted(path, length, q[alive], pos[alive], ex[alive])
+
+
+def _insert_greedy(D: np.ndarray, path: list[int], pool: list[int] | np.ndarray, prize: np.ndarray, budget: float,
+                   power: float = 1.0, best: tuple[np.ndarray, np.ndarray] | None = None,
+                   Dt: np.ndarray | None = None) -> list[int]:
+    """Insert pool vertices one at a time, best prize / extra length^power first, while within budget.
+
+    Each pool vertex keeps its cheapest insertion edge (lowest edge index on ties) and its extra
+    length; an insertion replaces one edge by two, so only the vertices whose cheapest edge was the
+    replaced one are re-scanned over the whole path, the others compare against the two new edges.
+    O(|pool|) per insertion plus the re-scans, against O(|path| |pool|) for a full re-scan; the
+    result is the full re-scan's (same ties; ``tests/latency/test_orienteering_insertion.py`` checks
+    it against that straightforward reference).  ``best``: the initial (edge index, extra length)
+    per pool vertex if the caller has it (:func:`_local_search`).
+    """
+    return _insert(D, D.T if Dt is None else Dt, path, np.asarray(pool, dtype=np.int64), prize, budget, power,
+                   best).path
+
+
+def _top3(E: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per column the three smallest (value, row) in (value, row) order, padded with (inf, -1)."""
+    m = E.shape[1]
+    vals = np.full((3, m), np.inf)
+    rows = np.full((3, m), -1, dtype=np.int64)
+    work = E.copy()
+    cols = np.arange(m)
+    for k in range(min(3, E.shape[0])):
+        r = np.argmin(work, axis=0)
+        vals[k], rows[k] = work[r, cols], r
+        work[r, cols] = np.inf
+    return vals, rows
+
+
+def _drop_start(top: tuple[np.ndarray, np.ndarray], k: int, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cheapest insertion (edge, extra) of each pool vertex on a path P without P[k + 1].
+
+    ``top``: :func:`_top3` of the pool's insertion costs on P; ``c``: their costs on the new edge
+    (P[k], P[k + 2]), which replaces edges k and k + 1 (edges after them move down by one).
+    """
+    vals, rows = top
+    ok = (rows != k) & (rows != k + 1) & (rows >= 0)
+    first = np.argmax(ok, axis=0)
+    cols = np.arange(len(c))
+    has = ok[first, cols]
+    val = np.where(has, vals[first, cols], np.inf)
+    row = rows[first, cols]
+    row = np.where(row > k + 1, row - 1, row)
+    new = ~has | (c < val) | ((c == val) & (k < row))
+    return np.where(new, k, row), np.where(new, c, val)
 
 
 def _two_opt_path(D: np.ndarray, path: list[int]) -> list[int]:
-    """2-opt with both ends fixed (reverses interior segments; for symmetric D)."""
-    p = np.asarray(path)
-    n = len(p)
+    """2-opt with both ends fixed (reverses interior segments; for symmetric D), best move first.
+
+    Works on the path's own distance matrix (positions), so the gathers stay in cache.
+    """
+    n = len(path)
     if n < 4:
         return list(path)
-    improved = True
-    while improved:
-        improved = False
-        a = p[:-1]
-        b = p[1:]
-        # gain of reversing p[i+1..j] : D[a_i,b_i] + D[a_j,b_j] - D[a_i,a_j] - D[b_i,b_j]
-        d_ab = D[a, b]
-        gain = d_ab[:, None] + d_ab[None, :] - D[a[:, None], a[None, :]] - D[b[:, None], b[None, :]]
-        gain = np.triu(gain, 1)
+    p = np.asarray(path)
+    Dp = D[np.ix_(p, p)]
+    o = np.arange(n)  # o[k]: index into p of the k-th vertex of the current path
+    upper = np.triu(np.ones((n - 1, n - 1), dtype=bool), 1)
+    while True:
+        a, b = o[:-1], o[1:]
+        # gain of reversing positions i+1..j: D[a_i,b_i] + D[a_j,b_j] - D[a_i,a_j] - D[b_i,b_j]
+        d_ab = Dp[a, b]
+        gain = d_ab[:, None] + d_ab[None, :] - Dp[np.ix_(a, a)] - Dp[np.ix_(b, b)]
+        gain = np.where(upper, gain, 0.0)
         i, j = np.unravel_index(int(np.argmax(gain)), gain.shape)
-        if gain[i, j] > 1e-9:
-            p[i + 1:j + 1] = p[i + 1:j + 1][::-1].copy()
-            improved = True
-    return [int(v) for v in p]
+        if not gain[i, j] > 1e-9:
+            break
+        o[i + 1:j + 1] = o[i + 1:j + 1][::-1].copy()
+    return [int(v) for v in p[o]]
 
 
-def _local_search(D: np.ndarray, path: list[int], cand: list[int], prize: np.ndarray, budget: float,
-                  symmetric: bool, max_rounds: int) -> list[int]:
-    """2-opt to free length, re-insert, then drop-one-and-refill swaps, until nothing improves."""
+def _local_search(D: np.ndarray, path: list[int], cand: list[int] | np.ndarray, prize: np.ndarray, budget: float,
+                  symmetric: bool, max_rounds: int, Dt: np.ndarray | None = None) -> list[int]:
+    """2-opt to free length, re-insert, then drop-one-and-refill swaps, until nothing improves.
+
+    Every drop-one trial refills from the same pool (the candidates off the path).  Its start
+    (cheapest edge per pool vertex) comes from the top three edges of the full path per vertex and
+    the one new edge.  A pool vertex whose cheapest insertion into the trial already exceeds the
+    trial's slack is left out of it: with D metric no later insertion can make it fit (any path
+    through the trial's vertices in order and that vertex is at least as long), so the trial is the
+    same as with the whole pool.  Those vertices are the many; their top three are not computed.
+    """
+    Dt = D.T if Dt is None else Dt
+    cand_arr = np.asarray(cand, dtype=np.int64)
+    margin = 1e-7 * max(1.0, abs(budget))  # float slack of the triangle-inequality argument
     for _ in range(max_rounds):
         if symmetric:
             path = _two_opt_path(D, path)
-        inside = set(path)
-        path = _insert_greedy(D, path, [c for c in cand if c not in inside], prize, budget)
+        st = _insert(D, Dt, path, cand_arr[~np.isin(cand_arr, path)], prize, budget)
+        path = st.path
         improved = False
         if len(path) > 2:
             P = np.asarray(path)
             save = D[P[:-2], P[1:-1]] + D[P[1:-1], P[2:]] - D[P[:-2], P[2:]]
             base = _prize(prize, path)
+            slack = budget - st.length
+            q, ex = st.q, st.ex
+            near = ex <= slack + float(save.max()) + margin  # may fit after some drop
+            qn = q[near]
+            top = _top3(insertion_costs(D, Dt, P, qn)) if len(qn) else None
             for k in np.argsort(-(save / np.maximum(prize[P[1:-1]], 1e-12))):
+                k = int(k)
                 trial = path[:k + 1] + path[k + 2:]
-                inside2 = set(trial)
-                pool2 = [c for c in cand if c not in inside2 and c != path[k + 1]]
-                trial = _insert_greedy(D, trial, pool2, prize, budget)
+                if len(q):
+                    c = _edge_costs(D, Dt, int(P[k]), int(P[k + 2]), q)
+                    rel = np.minimum(ex, c) <= slack + float(save[k]) + margin
+                    if rel.any():
+                        pos, val = np.full(len(q), k, dtype=np.int64), c.copy()
+                        if top is not None:
+                            pn, vn = _drop_start(top, k, c[near])
+                            pos[near], val[near] = pn, vn
+                        trial = _insert(D, Dt, trial, q[rel], prize, budget, best=(pos[rel], val[rel])).path
                 if _prize(prize, trial) > base + 1e-12:
                     path, improved = trial, True
                     break
@@ -176,19 +306,25 @@ def _local_search(D: np.ndarray, path: list[int], cand: list[int], prize: np.nda
 
 def orienteering_heuristic(D: np.ndarray, s: int, t: int, budget: float, cand: list[int],
                            prize: np.ndarray, *, max_rounds: int = 30,
-                           powers: tuple[float, ...] = (0.5, 1.0, 2.0)) -> list[int]:
+                           powers: tuple[float, ...] = (0.5, 1.0, 2.0), symmetric: bool | None = None,
+                           Dt: np.ndarray | None = None) -> list[int]:
     """Insertion (prize / extra length^p for each p in ``powers``) + 2-opt + swap local search; best kept.
 
-    Feasible, not optimal.  O(rounds * k^2 * |path|) per start.
+    Feasible, not optimal.  O(rounds * k |path|) per start.  ``symmetric``: whether D is symmetric
+    (2-opt runs only then); None tests it, an O(n^2) pass a caller with many calls on one D saves,
+    as it saves ``Dt`` (:func:`transpose_for`).
     """
     cand = [int(c) for c in cand if c != s and c != t]
     if D[s, t] > budget + _EPS:
         raise ValueError("orienteering: budget below the direct s-t distance")
-    symmetric = np.allclose(D, D.T)
+    if symmetric is None:
+        symmetric = is_symmetric(D)
+    if Dt is None:
+        Dt = transpose_for(D)
     best: list[int] = [s, t]
     for pw in powers:
-        path = _insert_greedy(D, [s, t], cand, prize, budget, power=pw)
-        path = _local_search(D, path, cand, prize, budget, symmetric, max_rounds)
+        path = _insert_greedy(D, [s, t], cand, prize, budget, power=pw, Dt=Dt)
+        path = _local_search(D, path, cand, prize, budget, symmetric, max_rounds, Dt=Dt)
         v, bv = _prize(prize, path), _prize(prize, best)
         if v > bv + 1e-12 or (abs(v - bv) <= 1e-12 and path_length(D, path) < path_length(D, best)):
             best = path
@@ -196,9 +332,10 @@ def orienteering_heuristic(D: np.ndarray, s: int, t: int, budget: float, cand: l
 
 
 def orienteering(D: np.ndarray, s: int, t: int, budget: float, cand: list[int], prize: np.ndarray, *,
-                 exact_max: int = EXACT_MAX) -> list[int]:
+                 exact_max: int = EXACT_MAX, symmetric: bool | None = None,
+                 Dt: np.ndarray | None = None) -> list[int]:
     """s-t orienteering path: exact up to ``exact_max`` candidates, heuristic beyond."""
     k = len([c for c in cand if c != s and c != t])
     if k <= exact_max:
         return orienteering_exact(D, s, t, budget, cand, prize)
-    return orienteering_heuristic(D, s, t, budget, cand, prize)
+    return orienteering_heuristic(D, s, t, budget, cand, prize, symmetric=symmetric, Dt=Dt)
