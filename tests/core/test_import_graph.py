@@ -100,3 +100,48 @@ def test_game_ds_and_defender_do_not_import_each_other():
 def test_ds_and_defender_import_alone():
     for mod in ("persmon_planner.game._ds", "persmon_planner.game.defender"):
         subprocess.run([sys.executable, "-c", f"import {mod}"], check=True, timeout=60)
+
+
+LATENCY = "persmon_planner.latency"
+
+
+def _reach(graph: dict[str, set[str]], start: str) -> set[str]:
+    seen, todo = set(), [start]
+    while todo:
+        for t in graph[todo.pop()]:
+            if t not in seen:
+                seen.add(t)
+                todo.append(t)
+    return seen
+
+
+def test_latency_package_has_no_import_cycle():
+    """Issue 24, "the house": planning -> exact solving -> bounds, never back (function-level imports count)."""
+    g = import_graph()
+    assert find_cycle(g, LATENCY) is None
+    below = {  # module: what it must never reach, directly or through others
+        "bounds": {"exact", "planners", "shared", "robustness"},
+        "exact": {"planners", "shared", "robustness"},
+        "single": {"bounds", "exact", "planners"},
+        "cheap_bounds": {"bounds", "exact", "planners", "single", "grids"},
+        "grids": {"bounds", "exact", "planners", "single"},
+        "shared": {"bounds", "exact", "planners"},
+    }
+    for mod, banned in below.items():
+        reached = {t.rpartition(".")[2] for t in _reach(g, f"{LATENCY}.{mod}") if t.startswith(LATENCY)}
+        assert not reached & banned, (mod, sorted(reached & banned))
+    assert f"{LATENCY}.exact" in g[f"{LATENCY}.planners"] and f"{LATENCY}.bounds" in g[f"{LATENCY}.exact"]
+
+
+def test_latency_layers_import_alone_and_keep_their_names():
+    code = ("from persmon_planner.latency.bounds import conflict_clique, exact_unit, exact_unit_values, "
+            "lower_bound_report, pair_bound, share_bound\n"
+            "from persmon_planner.latency.exact import MC_CAP, exact_walks, feasible, model_check_grids\n"
+            "from persmon_planner.latency.planners import ALGORITHMS, lower_bound, plan_latency\n"
+            "from persmon_planner.latency import cheap_bounds, grids\n"
+            "assert lower_bound is share_bound is cheap_bounds.share_bound\n"
+            "assert model_check_grids is grids.model_check_grids and exact_unit is grids.exact_unit\n"
+            "assert 'exact' in ALGORITHMS\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+    for mod in ("cheap_bounds", "grids", "single", "bounds", "exact", "shared", "planners"):
+        subprocess.run([sys.executable, "-c", f"import {LATENCY}.{mod}"], check=True, timeout=60)

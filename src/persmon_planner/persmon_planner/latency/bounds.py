@@ -9,7 +9,7 @@ once (a plan meeting the constraints visits each of them infinitely often).
 time at which some robot is at v: if [t, t + r(v)] contained none, t would lie in a gap between
 a departure d_i < t and the next arrival a_{i+1} > t + r(v), so a_{i+1} - d_i > r(v).
 
-* ``share`` (:func:`persmon_planner.latency.planners.lower_bound`): ceil(sum_v min(1, dmin(v)/r(v))).
+* ``share`` (:func:`~.cheap_bounds.share_bound`, also ``planners.lower_bound``): ceil(sum_v min(1, dmin(v)/r(v))).
 * ``pair``: if some constrained u, v have d(u, v) + d(v, u) > min(r(u), r(v)), one robot is not
   enough.  *Proof.* With one robot, that robot makes every visit; say r(u) <= r(v).  Between its
   last departure from u before some visit to v and its next arrival at u, at least
@@ -51,36 +51,16 @@ from typing import Any
 import numpy as np
 
 from ..instance.model import Instance
+from .cheap_bounds import conflict_clique, pair_bound, share_bound
+from .grids import exact_unit, exact_unit_values, model_check_grids
+from .modelcheck import check
+from .single import single_robot
 from .timegrid import horizon_model, make_grid, solve
 
+__all__ = ["VAR_BUDGET", "conflict_clique", "exact_unit", "exact_unit_values", "horizon_bound",
+           "horizon_grid_params", "lower_bound_report", "model_check_bound", "pair_bound", "share_bound"]
+
 VAR_BUDGET = 20_000  # arc-step variables of a horizon program
-
-
-def pair_bound(D: np.ndarray, r: np.ndarray) -> int:
-    """2 if some constrained pair cannot share one robot (d(u,v) + d(v,u) > min r), else 1."""
-    V = np.nonzero(np.isfinite(r))[0]
-    if len(V) == 0:
-        return 0
-    sub = D[np.ix_(V, V)]
-    rt = r[V]
-    return 2 if bool(np.any(sub + sub.T > np.minimum(rt[:, None], rt[None, :]) + 1e-9)) else 1
-
-
-def conflict_clique(D: np.ndarray, r: np.ndarray) -> list[int]:
-    """A largest set of pairwise conflicting constrained vertices (centred windows, see module)."""
-    import networkx as nx
-
-    V = np.nonzero(np.isfinite(r))[0]
-    if len(V) == 0:
-        return []
-    half = (r[V][:, None] + r[V][None, :]) / 2
-    sub = D[np.ix_(V, V)]
-    conf = (sub > half + 1e-9) & (sub.T > half + 1e-9)
-    G = nx.Graph()
-    G.add_nodes_from(range(len(V)))
-    G.add_edges_from(zip(*np.nonzero(np.triu(conf, 1))))
-    clique, _ = nx.max_weight_clique(G, weight=None)
-    return [int(V[k]) for k in clique]
 
 
 def horizon_grid_params(D: np.ndarray, r: np.ndarray, *, unit: float | None = None,
@@ -131,12 +111,9 @@ def model_check_bound(inst: Instance, start: int, *, time_limit: float | None = 
                       unit: float | None = None) -> dict[str, Any]:
     """Raise ``start`` while the model checker proves R robots infeasible on the lower grid.
 
-    The lower grid of :func:`persmon_planner.latency.exact.model_check_grids` (lengths down, r up,
+    The lower grid of :func:`persmon_planner.latency.grids.model_check_grids` (lengths down, r up,
     constraints too loose for the grid dropped) is a relaxation, so each "no" holds for any plan.
     """
-    from .exact import model_check_grids
-    from .modelcheck import check
-
     t0 = time.perf_counter()
     D, r = inst.distance, inst.r
     _, lo = model_check_grids(D, r, unit)
@@ -162,8 +139,6 @@ def lower_bound_report(inst: Instance, *, time_limit: float | None = 10.0, horiz
     T >= 2 max r.  They are off by default: on the tiny test instances they never beat the
     model checker, and HiGHS needs seconds to minutes on them (see bench/README.md).
     """
-    from .planners import lower_bound as share_bound
-
     t0 = time.perf_counter()
     D, r = inst.distance, inst.r
     if not np.isfinite(r).any():
@@ -180,8 +155,6 @@ def lower_bound_report(inst: Instance, *, time_limit: float | None = 10.0, horiz
     cheap = max(bounds.values())
     one_robot = False
     if cheap <= 1:
-        from .single import single_robot
-
         one = single_robot(inst, time_limit=left(0.5), unit=unit)
         bounds["single-robot-search"] = 2 if one.status == "infeasible" else 1
         detail["single-robot-search"] = {"status": one.status, "states": one.states}
@@ -203,33 +176,3 @@ def lower_bound_report(inst: Instance, *, time_limit: float | None = 10.0, horiz
     best = max(bounds, key=lambda k: (bounds[k], -list(bounds).index(k)))
     return {"lower_bound": int(bounds[best]), "method": best, "bounds": bounds, "detail": detail,
             "runtime_s": time.perf_counter() - t0}
-
-
-def exact_unit(inst: Instance) -> float | None:
-    """The largest q with every edge length and r(v) an integer multiple of q, or None.
-
-    With such a q the integer-time models of :mod:`.timegrid` are the instance itself.
-    """
-    L = inst.length_matrix
-    return exact_unit_values(L[np.isfinite(L) & ~np.eye(inst.n, dtype=bool)], inst.r)
-
-
-def exact_unit_values(*arrays: np.ndarray, max_den: int = 1000) -> float | None:
-    """The largest q dividing every finite positive value given (None if none)."""
-    from fractions import Fraction
-    from math import gcd, lcm
-
-    vals = [float(x) for a in arrays for x in np.ravel(a) if np.isfinite(x) and x > 0]
-    fr = []
-    for x in vals:
-        f = Fraction(x).limit_denominator(max_den)
-        if abs(float(f) - x) > 1e-9 * max(1.0, abs(x)):
-            return None
-        fr.append(f)
-    if not fr:
-        return None
-    den = lcm(*[f.denominator for f in fr])
-    g = 0
-    for f in fr:
-        g = gcd(g, int(f * den))
-    return g / den if g else None

@@ -6,20 +6,21 @@ since the last visit" <= r(v) forever; a lasso in its state graph is a periodic 
 exhausted search is a proof.
 
 * When the instance has an exact unit q (every edge length and r(v) an integer multiple,
-  :func:`~.bounds.exact_unit`) with max r / q <= ``MC_CAP``, the grid is the instance itself.
+  :func:`~.grids.exact_unit`) with max r / q <= ``MC_CAP``, the grid is the instance itself.
   Integer-time schedules suffice for integer data (digitization of closed timing constraints,
   as the test oracle ``tests/latency/exhaustive_latency.py`` uses, checked there on a half-step
   grid), so the answer is **the optimum over all plans**: any walks, any period (no bound on it),
   robots sharing, passing through and waiting at any vertex.  ``proven_optimal`` is then True
   whenever the search finishes.
-* Otherwise two grids (:func:`model_check_grids`): plans come from the *upper* grid (lengths
+* Otherwise two grids (:func:`~.grids.model_check_grids`): plans come from the *upper* grid (lengths
   rounded up to steps of q, r down: optimal over the integer-time plans of that grid, which
   loses plans that need finer timing), proofs from the *lower* grid (lengths down, r up, loose
   constraints dropped: a relaxation, so its "no" holds for every plan).  The gap between the two
   is reported: ``lower_bound_proven`` < robots, ``proven_optimal`` False.
 
-The start is orienteering-greedy with its shared-vertex step, and the cheap bounds of
-:mod:`.bounds` (share, pair, clique) start the lower side, so the result is never worse than the
+The start is orienteering-greedy with its shared-vertex step (``plan_latency`` passes it as
+``incumbent``: this module does not import the planners), and the cheap bounds of
+:mod:`.cheap_bounds` (share, pair, clique) start the lower side, so the result is never worse than the
 heuristic.  When that leaves "one robot?" open (bound 1, heuristic > 1), the single-robot search
 of :mod:`.single` decides it on the real lengths, no grid (half the remaining time): a lasso is a
 one-robot plan, an exhausted search raises the bound to 2 (``single-robot-search``).  This is
@@ -49,14 +50,17 @@ from typing import Any
 import numpy as np
 
 from ..instance.model import Instance
-from .bounds import conflict_clique, exact_unit, horizon_bound, pair_bound
+from .bounds import horizon_bound
+from .cheap_bounds import conflict_clique, pair_bound, share_bound
+from .grids import MC_CAP, exact_unit, model_check_grids
 from .modelcheck import check as mc_check
 from .single import single_robot, two_robot_partition
-from .timegrid import Grid, make_grid, periodic_model, periodic_walks, solve
+from .timegrid import make_grid, periodic_model, periodic_walks, solve
+
+__all__ = ["MC_CAP", "VAR_BUDGET", "exact_walks", "feasible", "model_check_grids", "upper_grid_step"]
 from .walks import TimedWalk, latency
 
 VAR_BUDGET = 60_000  # arc-step variables of one periodic program
-MC_CAP = 40  # largest r(v) in steps the model checker is given
 
 
 def upper_grid_step(D: np.ndarray, r: np.ndarray, unit: float | None, max_period: float,
@@ -79,35 +83,15 @@ def feasible(inst: Instance, walks: list[TimedWalk]) -> bool:
     return bool(np.all(L <= inst.r + 1e-9 * np.maximum(1.0, inst.r)))
 
 
-def model_check_grids(D: np.ndarray, r: np.ndarray, unit: float | None, *, cap: int = MC_CAP) -> tuple[Grid, Grid]:
-    """(upper grid, lower grid) for the model checker.
-
-    Both are the instance itself when it has an exact unit with max r / unit <= ``cap``.
-    Otherwise the upper grid takes the finest step (unit times 1, 2, 3, ...) with max r / q <= cap,
-    and the lower grid the coarsest unit multiple (or fraction of the shortest arc) not above the
-    shortest arc, with the constraints of r(v) / q > cap dropped (a relaxation too).
-    """
-    n = len(r)
-    off = ~np.eye(n, dtype=bool) & np.isfinite(D)
-    dmin = float(D[off].min()) if off.any() else 1.0
-    rmax = float(r[np.isfinite(r)].max())
-    base = unit if unit is not None else dmin / 4
-    q_up = base * max(1, math.ceil(rmax / (cap * base) - 1e-9))
-    up = make_grid(D, r, q_up, side="upper")
-    if unit is not None and abs(q_up - unit) < 1e-12:
-        return up, up
-    q_lo = unit * max(1, math.floor(dmin / unit + 1e-9)) if unit is not None and unit <= dmin else dmin
-    r_lo = np.where(r / q_lo <= cap, r, np.inf)
-    if not np.isfinite(r_lo).any():  # keep the tightest vertex at least
-        k = int(np.argmin(r))
-        r_lo[k] = r[k]
-    return up, make_grid(D, r_lo, q_lo, side="lower")
-
-
 def exact_walks(inst: Instance, *, time_limit: float | None = 60.0, backend: str = "model-check",
-                max_period: float | None = None, incumbent: bool = True, cap: int | None = None,
-                progress=None) -> tuple[list[TimedWalk], dict[str, Any]]:
-    """Fewest robots with a proven lower bound for any plan (see the module docstring)."""
+                max_period: float | None = None, incumbent: list[TimedWalk] | None = None,
+                cap: int | None = None, progress=None) -> tuple[list[TimedWalk], dict[str, Any]]:
+    """Fewest robots with a proven lower bound for any plan (see the module docstring).
+
+    ``incumbent``: a plan to start the upper side from (``plan_latency(inst, "exact")`` passes
+    orienteering-greedy's, already checked; None or False: none, the search starts from one robot
+    per constrained vertex).
+    """
     t0 = time.perf_counter()
     tl = math.inf if time_limit is None else float(time_limit)
 
@@ -120,15 +104,11 @@ def exact_walks(inst: Instance, *, time_limit: float | None = 60.0, backend: str
     if backend not in ("model-check", "highs", "cp-sat"):
         raise ValueError(f"backend: expected 'model-check', 'highs' or 'cp-sat', got {backend!r}")
     unit = exact_unit(inst)
-    from .planners import lower_bound as share_bound
-
     lb = max(share_bound(inst), pair_bound(D, r), len(conflict_clique(D, r)))
     lb_method = "cheap bounds"
     best: list[TimedWalk] | None = None
     if incumbent:
-        from .planners import plan_latency
-
-        best = plan_latency(inst, "orienteering-greedy").walks
+        best = list(incumbent)
     ub = len(best) if best is not None else int(np.isfinite(r).sum())
     info: dict[str, Any] = {"unit": unit, "backend": backend}
     if lb <= 1 < ub:  # one robot, decided on the real lengths (no grid)

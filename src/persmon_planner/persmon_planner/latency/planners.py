@@ -26,7 +26,6 @@ never raise a latency).
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -39,10 +38,13 @@ from ..instance.model import Instance
 from ..routing.cycle_cover import best_tour
 from ..routing.tsp import tour_length
 from .approx import approx_walks, robots_for_cycle, spaced
+from .cheap_bounds import share_bound as lower_bound
+from .exact import exact_walks
 from .greedy import greedy as _greedy
 from .greedy import recursive_greedy as _recursive_greedy
 from .minmax import bicriteria, latency_walks
 from .orienteering_greedy import orienteering_greedy as _orienteering_greedy
+from .shared import shared_step
 from .walks import TimedWalk, latency, minimal_walk, walk_length
 
 Progress = Callable[[float, str], None]
@@ -75,22 +77,6 @@ def register(name: str) -> Callable[[PlannerFn], PlannerFn]:
 def equally_spaced(cycle: list[int], length: float, robots: int) -> list[TimedWalk]:
     """``robots`` robots on one closed cycle, robot k a phase k * length / robots ahead (3.2.1)."""
     return spaced(cycle, length, robots)
-
-
-def lower_bound(inst: Instance) -> int:
-    """ceil(sum_v min(1, dmin(v) / r(v))) robots, dmin(v) the shortest edge into v.
-
-    Every arrival at v costs a robot at least dmin(v) of travel and at most r(v) may pass between
-    a departure and the next arrival, unless a robot stays at v (then it spends all its time
-    there): so v takes at least a min(1, dmin/r) share of one robot.  Equals the bound of the
-    benchmark protocol, ceil(sum dmin / r), whenever dmin(v) <= r(v).
-    """
-    L = inst.length_matrix.copy()
-    np.fill_diagonal(L, np.inf)
-    dmin = L.min(axis=0)
-    r = inst.r
-    share = np.where(np.isfinite(r) & np.isfinite(dmin), np.minimum(1.0, dmin / r), 0.0)
-    return int(math.ceil(share.sum() - 1e-9))
 
 
 def _constrained_closure(inst: Instance) -> tuple[np.ndarray, np.ndarray]:
@@ -157,8 +143,6 @@ def _orienteering_greedy_shared(inst: Instance, *, robots: int | None = None, se
     ``shared_time`` seconds (``shared=False``: the partitioned walks of Algorithm 2 alone)."""
     walks, info = _og(inst, robots=robots, seed=seed, progress=progress, **options)
     if shared and len(walks) > 1:
-        from .shared import shared_step
-
         walks, extra = shared_step(inst, walks, time_budget=shared_time, lower=lower_bound(inst))
         info = dict(info, **extra)
     return walks, info
@@ -268,7 +252,7 @@ def _exact(inst: Instance, *, robots: int | None = None, seed: int | None = None
            progress: Progress | None = None, time_limit: float | None = 60.0, backend: str = "model-check",
            max_period: float | None = None, **_: Any) -> tuple[list[TimedWalk], dict]:
     """Fewest robots with shared vertices from an integer program, with a proven lower bound (:mod:`.exact`)."""
-    from .exact import exact_walks
-
     _constrained_closure(inst)
-    return exact_walks(inst, time_limit=time_limit, backend=backend, max_period=max_period, progress=progress)
+    start = plan_latency(inst, "orienteering-greedy").walks
+    return exact_walks(inst, time_limit=time_limit, backend=backend, max_period=max_period, progress=progress,
+                       incumbent=start)

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import conflict_clique, exact_unit_values, pair_bound
-from .exact import model_check_grids
+from .cheap_bounds import conflict_clique, pair_bound
+from .grids import exact_unit_values, model_check_grids
 from .modelcheck import check
 from .walks import TimedWalk, latency
 

@@ -35,7 +35,7 @@ grid, and this search works on the lengths themselves.
 6. *Dead states.*  A state whose successors are all dead (popped, or dominated by a popped state
    at the same vertex: componentwise no smaller ages) has no infinite run, by induction on the pop
    order; the same holds for every state at its vertex with ages at least as large.  Lookahead
-   prunes are necessary conditions (and the pair bound of :mod:`.bounds`, checked first): every
+   prunes are necessary conditions (and the pair bound of :mod:`.cheap_bounds`, checked first): every
    w needs a(w) + d(u, w) <= r(w), and for every pair the next visits of w1, w2 in one of the two
    orders fit their slacks.
 7. *Finite.*  Every age is a sum of arc lengths of a walk of at most r / (shortest arc) arcs, so
@@ -45,7 +45,7 @@ grid, and this search works on the lengths themselves.
    unconstrained, so "infeasible" on any subset of the constrained vertices refutes the whole;
    the search first tries the few tightest ones, whose state space is far smaller.
 
-Arithmetic: with an exact unit (:func:`~.bounds.exact_unit`, e.g. integer data, and max r below
+Arithmetic: with an exact unit (:func:`~.grids.exact_unit`, e.g. integer data, and max r below
 1e12 units) ages are integers in that unit, so the answer is exact.  Otherwise floats, with the
 constraints relaxed by the evaluator's tolerance (1e-9 relative, as ``exact.feasible``): an
 "infeasible" then also excludes plans within that tolerance, and a "feasible" plan passes the
@@ -60,6 +60,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..instance.model import Instance
+from .cheap_bounds import pair_bound
+from .grids import exact_unit
 from .walks import TimedWalk, latency
 
 TOL = 1e-9
@@ -100,8 +102,6 @@ def single_robot(inst: Instance, *, time_limit: float | None = 10.0, max_states:
     time each until the last; the first "infeasible" is the answer, a plan for k that meets all m
     constraints (exact evaluator) ends it too, and after an "unknown" it goes straight to all m.
     """
-    from .bounds import exact_unit, pair_bound
-
     t0 = time.perf_counter()
     D = inst.distance
     r = inst.r if r is None else np.asarray(r, dtype=float)
@@ -226,8 +226,6 @@ def two_robot_partition(inst: Instance, *, time_limit: float | None = 5.0,
     robot may still pass there).  The plan side only: waiting and sharing matter with two robots,
     so failing here proves nothing.  The caller checks the plan with the exact evaluator.
     """
-    from .bounds import exact_unit
-
     t0 = time.perf_counter()
     r = inst.r
     cons = [v for v in range(inst.n) if np.isfinite(r[v])]
