@@ -2,6 +2,7 @@
 
     python bench/latency.py            # full protocol (n = 10..100, 10 instances each, maps, solvers)
     python bench/latency.py --quick    # n = 10, 30, 50, 3 instances each, small maps
+    python bench/latency.py --large    # only orienteering-greedy at n = 500 .. 5000 beside the metric closure
 
 Protocol (3.6.1): random kNN instances (our stand-in for the thesis' PRM campus graph, see
 ``random_knn_instance``), r(v) ~ U[TSP/k, k TSP] with k ~ U[4, 8]; per n, 10 instances
@@ -356,14 +357,47 @@ def exact_reach(ns: list[int], per: int, limit: float) -> str:
     return "\n".join(lines)
 
 
+def large_table(ns: list[int], seed: int = 1) -> str:
+    """orienteering-greedy on ``persmon generate latency --n N --seed 1`` beside the metric closure.
+
+    The closure (first ``inst.distance``: length matrix and scipy's all-pairs Dijkstra) is timed
+    on its own, so the ratio planner / closure reads the same on a faster or a busier machine.
+    Wall and CPU seconds both: on a shared machine the CPU time is the planner's own work.  The
+    r(v) come from a time-bounded TSP tour (``draw_latency_constraints``), so a loaded machine
+    may draw slightly different instances; compare before/after on saved instance files.
+    """
+    lines = ["| n | closure wall s (CPU s) | orienteering-greedy wall s (CPU s) | ratio (CPU) | robots | walks sizes |",
+             "|---|---|---|---|---|---|"]
+    for n in ns:
+        inst = draw_latency_constraints(random_knn_instance(n, seed=seed), seed=seed)
+        t0, c0 = time.perf_counter(), time.process_time()
+        assert np.isfinite(inst.distance).all()
+        tc, cc = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), time.process_time()
+        plan = plan_latency(inst, "orienteering-greedy", seed=seed)
+        tp, cp = time.perf_counter() - t0, time.process_time() - c0
+        lines.append(f"| {n} | {tc:.2f} ({cc:.2f}) | {tp:.2f} ({cp:.2f}) | {cp / max(cc, 1e-9):.0f} | {plan.robots} | "
+                     f"{plan.info.get('walk_sizes')} |")
+        log(f"large n={n}: plan {tp:.1f} s wall, {cp:.1f} s CPU, {plan.robots} robots")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="n = 10, 30, 50 with 3 instances; small maps")
     ap.add_argument("--no-maps", action="store_true")
     ap.add_argument("--no-orienteering", action="store_true")
     ap.add_argument("--gap", action="store_true", help="only the optimality-gap study of issue 13 (exact, bound)")
+    ap.add_argument("--large", action="store_true",
+                    help="only orienteering-greedy on generate latency --n 500..5000 --seed 1 beside the closure")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
+    if args.large:
+        ns = [500, 1000, 2000] if args.quick else [500, 1000, 2000, 5000]
+        print("## orienteering-greedy on large instances (persmon generate latency --n N --seed 1)\n")
+        print(large_table(ns))
+        print(f"\nTotal {time.perf_counter() - t0:.0f} s")
+        return 0
     if args.gap:
         per = 3 if args.quick else 10
         nb = [20, 50] if args.quick else [20, 40, 60, 80, 100]

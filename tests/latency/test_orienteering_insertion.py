@@ -1,7 +1,7 @@
 """The incremental insertion and drop-one local search of the orienteering heuristic against the
 straightforward versions they replace (full re-scan of every edge for every pool vertex after each
-insertion; every drop-one trial refilled from scratch).  Same paths, ties included (integer
-distances make many), on small random instances."""
+insertion; every drop-one trial refilled from scratch; 2-opt gains re-read from D after each move).
+Same paths, ties included (integer distances make many), on small random instances."""
 
 from __future__ import annotations
 
@@ -38,11 +38,28 @@ def ref_insert(D, path, pool, prize, budget, power=1.0):
     return path
 
 
+def ref_two_opt(D, path):
+    """Reference: best-improvement 2-opt with fixed ends, every gain re-read from D after each move."""
+    p = list(path)
+    while len(p) >= 4:
+        best, move = 1e-9, None
+        for i in range(len(p) - 1):
+            for j in range(i + 1, len(p) - 1):
+                g = D[p[i], p[i + 1]] + D[p[j], p[j + 1]] - D[p[i], p[j]] - D[p[i + 1], p[j + 1]]
+                if g > best:  # first largest in (i, j) order
+                    best, move = g, (i, j)
+        if move is None:
+            break
+        i, j = move
+        p[i + 1:j + 1] = p[i + 1:j + 1][::-1]
+    return p
+
+
 def ref_local_search(D, path, cand, prize, budget, symmetric, max_rounds):
     """Reference: every drop-one trial refilled by :func:`ref_insert` from the candidates off the trial."""
     for _ in range(max_rounds):
         if symmetric:
-            path = orm._two_opt_path(D, path)
+            path = ref_two_opt(D, path)
         path = ref_insert(D, path, [c for c in cand if c not in path], prize, budget)
         improved = False
         if len(path) > 2:
@@ -129,3 +146,14 @@ def test_top3_and_drop_start_match_a_rescan():
         E = orm.insertion_costs(D, Dt, T, q)
         assert np.array_equal(pos, np.argmin(E, axis=0))
         assert np.array_equal(ex, E.min(axis=0))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_two_opt_equals_reference(seed):
+    rng = np.random.default_rng(seed)
+    for kind in ("euclid", "grid"):
+        D, _, _ = case(200 + seed, 30, kind)
+        path = [0, *rng.permutation(np.arange(2, 30))[:20].tolist(), 1]
+        got = orm._two_opt_path(D, path)
+        assert got == ref_two_opt(D, path)
+        assert orm.path_length(D, got) <= orm.path_length(D, path) + 1e-12

@@ -116,7 +116,9 @@ def insertion_costs(D: np.ndarray, Dt: np.ndarray, path: np.ndarray, q: np.ndarr
     ``Dt`` is D transposed (D itself when D is exactly symmetric: row gathers are the fast ones).
     """
     a, b = path[:-1], path[1:]
-    return D[np.ix_(a, q)] + Dt[np.ix_(b, q)] - D[a, b][:, None]
+    rows = D[path][:, q]  # whole rows first (contiguous), then the pool's columns
+    back = rows if Dt is D else Dt[path][:, q]
+    return rows[:-1] + back[1:] - D[a, b][:, None]
 
 
 def _edge_costs(D: np.ndarray, Dt: np.ndarray, a: int, b: int, q: np.ndarray) -> np.ndarray:
@@ -233,26 +235,26 @@ def _drop_start(top: tuple[np.ndarray, np.ndarray], k: int, c: np.ndarray) -> tu
 def _two_opt_path(D: np.ndarray, path: list[int]) -> list[int]:
     """2-opt with both ends fixed (reverses interior segments; for symmetric D), best move first.
 
-    Works on the path's own distance matrix (positions), so the gathers stay in cache.
+    Works on the path's own distance matrix in path order (gains are two shifted slices of it).
     """
     n = len(path)
     if n < 4:
         return list(path)
-    p = np.asarray(path)
-    Dp = D[np.ix_(p, p)]
-    o = np.arange(n)  # o[k]: index into p of the k-th vertex of the current path
-    upper = np.triu(np.ones((n - 1, n - 1), dtype=bool), 1)
+    p = np.array(path)
+    M = D[p][:, p]  # M[x, y] = D[p_x, p_y] in path order, kept in that order below
+    lower = np.tril(np.ones((n - 1, n - 1), dtype=bool))
     while True:
-        a, b = o[:-1], o[1:]
         # gain of reversing positions i+1..j: D[a_i,b_i] + D[a_j,b_j] - D[a_i,a_j] - D[b_i,b_j]
-        d_ab = Dp[a, b]
-        gain = d_ab[:, None] + d_ab[None, :] - Dp[np.ix_(a, a)] - Dp[np.ix_(b, b)]
-        gain = np.where(upper, gain, 0.0)
+        d_ab = np.diagonal(M, 1)
+        gain = d_ab[:, None] + d_ab[None, :] - M[:-1, :-1] - M[1:, 1:]
+        gain[lower] = 0.0
         i, j = np.unravel_index(int(np.argmax(gain)), gain.shape)
         if not gain[i, j] > 1e-9:
             break
-        o[i + 1:j + 1] = o[i + 1:j + 1][::-1].copy()
-    return [int(v) for v in p[o]]
+        seg = np.r_[0:i + 1, j:i:-1, j + 1:n]
+        p = p[seg]
+        M = M[seg][:, seg]
+    return [int(v) for v in p]
 
 
 def _local_search(D: np.ndarray, path: list[int], cand: list[int] | np.ndarray, prize: np.ndarray, budget: float,
