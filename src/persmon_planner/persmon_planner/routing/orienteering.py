@@ -116,8 +116,8 @@ def insertion_costs(D: np.ndarray, Dt: np.ndarray, path: np.ndarray, q: np.ndarr
     ``Dt`` is D transposed (D itself when D is exactly symmetric: row gathers are the fast ones).
     """
     a, b = path[:-1], path[1:]
-    rows = D[path][:, q]  # whole rows first (contiguous), then the pool's columns
-    back = rows if Dt is D else Dt[path][:, q]
+    rows = D[np.ix_(path, q)]
+    back = rows if Dt is D else Dt[np.ix_(path, q)]
     return rows[:-1] + back[1:] - D[a, b][:, None]
 
 
@@ -241,7 +241,7 @@ def _two_opt_path(D: np.ndarray, path: list[int]) -> list[int]:
     if n < 4:
         return list(path)
     p = np.array(path)
-    M = D[p][:, p]  # M[x, y] = D[p_x, p_y] in path order, kept in that order below
+    M = D[np.ix_(p, p)]  # M[x, y] = D[p_x, p_y] in path order, kept in that order below
     lower = np.tril(np.ones((n - 1, n - 1), dtype=bool))
     while True:
         # gain of reversing positions i+1..j: D[a_i,b_i] + D[a_j,b_j] - D[a_i,a_j] - D[b_i,b_j]
