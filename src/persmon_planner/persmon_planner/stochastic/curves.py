@@ -14,6 +14,11 @@ from scipy.sparse import csr_matrix
 from ..instance.model import Instance
 from .model import MarkovPolicy, RobotSpace, StochasticModel
 
+try:  # the kernel behind scipy's csr @ dense; called directly it skips ~15 us of checks per step
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a scipy without it takes the public path
+    _csr_matvecs = None
+
 
 class ChainError(ValueError):
     """The transition matrix does not have exactly one closed communicating class."""
@@ -30,7 +35,7 @@ def time_stationary(space: RobotSpace, P: np.ndarray) -> np.ndarray:
     k = space.k
     if len(space.closed_classes(P)) != 1:
         raise ChainError("transition matrix has more than one closed communicating class")
-    mean_step = (P * np.where(space.mask, space.model.lengths[np.ix_(space.vs, space.vs)], 0)).sum(axis=1)
+    mean_step = (P * space.edge_lengths).sum(axis=1)
     M = P.T - np.eye(k)
     M[-1, :] = mean_step
     rhs = np.zeros(k)
@@ -48,9 +53,39 @@ def edge_occupancy(space: RobotSpace, P: np.ndarray, pi_hat: np.ndarray | None =
 def _first_passage(space: RobotSpace, P: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
     """Hitting pmf ``A`` (T, k, k) and the first-return pmf ``R`` (T, k) of vertex j to itself.
 
-    Eq. 4.4 over all (i, j) at once: ``A_t = offdiag(sum_e P_e e_{src} A_{t - l_e}[dst, :])``; each
-    step is one gather of the history rows and one sparse (k x E) product.
+    Eq. 4.4 over all (i, j) at once: ``A_t = offdiag(sum_e P_e e_{src} A_{t - l_e}[dst, :])``.  Each
+    step is one call of scipy's csr kernel (the one behind ``csr_matrix @ dense``) on the history
+    itself, written into A_t in place: rows ``(s + 1) k + h`` hold ``A_s[h, :]``, rows ``0..k-1``
+    are zeros, where a transition not yet possible (``l_e > t``) points.  The per-row sums are
+    those of :func:`_first_passage_public` (same edges, same order), so the result is the same to
+    the bit; that public path runs if the kernel is missing.
     """
+    k = space.k
+    s = space.short
+    if _csr_matvecs is None or (T + 1) * k * k >= 2 ** 31:
+        return _first_passage_public(space, P, T)
+    hist = np.zeros(((T + 1) * k, k))
+    hist[k:2 * k] = np.eye(k)
+    R = np.zeros((T, k))
+    if len(s) and T > 1:
+        lt = np.arange(T)[:, None] - space.length[s][None, :]  # t - l_e per step t and edge e
+        cols = np.where(lt >= 0, (lt + 1) * k, 0) + space.dst[s][None, :]
+        cols = cols.astype(np.int32)
+        indptr = space.short_indptr.astype(np.int32)
+        vals = np.ascontiguousarray(space.values(P)[s], dtype=float)
+        flat = hist.reshape(-1)
+        rows = hist.shape[0]
+        for t in range(1, T):
+            out = flat[(t + 1) * k * k:(t + 2) * k * k]  # A_t, zero so far and never read at step t
+            _csr_matvecs(k, rows, k, indptr, cols[t], vals, flat, out)
+            d = out[::k + 1]  # the diagonal of A_t, a view
+            R[t] = d
+            d[:] = 0.0
+    return hist[k:].reshape(T, k, k), R
+
+
+def _first_passage_public(space: RobotSpace, P: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_first_passage` through ``csr_matrix @`` (one gather of history rows per step)."""
     k = space.k
     hist = np.zeros((2 * T * k, k))  # rows (T + s) * k + h hold A_s[h, :]; s < 0 is zero padding
     R = np.zeros((T, k))
@@ -105,9 +140,9 @@ def detection_curve(space: RobotSpace, P: np.ndarray, A: np.ndarray | None = Non
     A = hitting_pmf(space, P, T) if A is None else A
     w = pi_hat[space.src] * space.values(P)
     c = _edge_weights_by_target(space, w, space.lcap_k, T + 2)  # (k, T+2)
-    Y = (c @ space.model.K.reshape(T + 2, -1)).reshape(space.k, T, T + 2)  # Y[i, t, x]
-    # D[j, x] = sum_{t, i} A[t, i, j] Y[i, t, x], as one matrix product
-    D = A.reshape(T * space.k, space.k).T @ Y.transpose(1, 0, 2).reshape(T * space.k, T + 2)
+    Y = np.matmul(c, space.model.K_by_t)  # Y[t, i, x] = sum_l c[i, l] K[l, t, x]
+    # D[j, x] = sum_{t, i} A[t, i, j] Y[t, i, x], as one matrix product
+    D = A.reshape(T * space.k, space.k).T @ Y.reshape(T * space.k, T + 2)
     return np.clip(D, 0.0, 1.0)
 
 

@@ -265,6 +265,11 @@ class StochasticModel:
         xx = np.arange(T + 2)[None, None, :]
         return np.minimum(np.maximum(xx - tt, 0), ll).astype(float)
 
+    @cached_property
+    def K_by_t(self) -> np.ndarray:
+        """:attr:`K` with the ``t`` axis first (``K_by_t[t, l, x]``), contiguous, for batched products."""
+        return np.ascontiguousarray(self.K.transpose(1, 0, 2))
+
     def moments(self, degree: int) -> np.ndarray:
         """``mu[j, u, p] = E[(L_j - u)^p ; u <= L_j < u + 1]`` for ``u = 0..T``, ``p = 0..degree``.
 
@@ -340,6 +345,7 @@ class RobotSpace:
         self.k = k
         sub = self.model.lengths[np.ix_(vs, vs)]
         self.mask = sub > 0
+        self.edge_lengths = np.where(self.mask, sub, 0)  # l_ij on allowed edges, 0 elsewhere
         src, dst = np.nonzero(self.mask)  # row-major: sorted by source
         self.src, self.dst = src, dst
         self.length = sub[src, dst]
