@@ -30,15 +30,19 @@ nav:
   - Concepts:
       - Latency constraints: concepts/latency.md
       - Markov-chain patrols: concepts/markov.md
+      - Patrol chains or free chains: markov-chains.md
       - The patrolling game: concepts/game.md
       - Robust defender: concepts/robust-defender.md
       - Algorithms: concepts/algorithms.md
       - The field's strategies: strategies.md
       - Distributed local moves: concepts/distributed.md
+      - Exact latency: exact-latency.md
   - Architecture: architecture.md
   - Nodes:
       - Nodes and topics: nodes/index.md
       - Topics and messages: nodes/topics.md
+      - Reactive strategies on robots: reactive-strategies-on-robots.md
+      - Fleets (many robots per process): fleets.md
       - planner: nodes/planner.md
       - robot: nodes/robot.md
       - monitor: nodes/monitor.md
@@ -56,11 +60,14 @@ nav:
       - Robot bases, Nav2, noisy travel: real-robots/bases.md
       - Sensors: real-robots/sensors.md
       - Authentication and hostile input: security.md
+      - Message validity: message-validity.md
   - Reliability:
       - Fast clocks, lost robots and hosts: liveness.md
   - Recording and watching: recording.md
   - Benchmarks: benchmarks.md
-  - Tests: testing.md
+  - Tests:
+      - The suite: testing.md
+      - Independent checks: independent-checks.md
   - Dependencies: dependencies.md
   - Corrections to the thesis: corrections.md
   - API reference:
