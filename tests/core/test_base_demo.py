@@ -40,7 +40,7 @@ def test_base_demo_runs_end_to_end(tmp_path):
         assert np.allclose(dep, np.maximum(arr, want.depart[:len(got)]))  # schedule keeping
         assert not np.allclose(arr, want.arrive[:len(got)])  # the noise is there
     logs = out / "logs"
-    assert "base motion on /robot_0/goal_pose, /robot_0/odom" in (logs / "persmon_robot_0.log").read_text()
+    assert "base motion on /robot_0/goal_pose, /robot_0/odom" in "".join(f.read_text() for f in logs.glob("*.log"))
 
 
 def _violations(out: Path, *extra: str) -> tuple[int, int]:

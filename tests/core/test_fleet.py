@@ -58,6 +58,10 @@ def test_robots_per_process_default_and_bad_values():
     assert robots_per_process(12, None, cores=2) == 6
     assert robots_per_process(50, None, cores=8) == 7
     assert robots_per_process(12, 3, cores=2) == 3
+    assert robots_per_process(12, None, cores=2, kind="markov") == 1  # token passing: a process per robot
+    specs = patrol_nodes(robots=3, instance="x.json")
+    assert [len(s.members) for s in fleets(specs, 2)].count(2) == 1  # {0, 1} and robot 2 alone, not a fleet of 1
+    assert sum(s.executable == "robot" for s in fleets(specs, 2)) == 1
     with pytest.raises(ValueError, match="--robots-per-process"):
         robots_per_process(12, 0)
     assert parse_members("persmon_robot_0, robot_1/persmon_robot_1") == [("", "persmon_robot_0"),

@@ -111,10 +111,8 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
         t_end = time.monotonic() + 350
 
         def team_up() -> bool:  # a running team: every robot and the monitor hold the plan
-            logs = out / "logs"
-            need = {"persmon_robot_0.log": "plan 0 from", "persmon_robot_1.log": "plan 0 from",
-                    "persmon_monitor.log": "monitor: plan 0"}
-            return all((logs / f).exists() and key in (logs / f).read_text() for f, key in need.items())
+            logs = "".join(p.read_text() for p in (out / "logs").glob("*.log"))  # robots may share a fleet's log
+            return all(key in logs for key in ("robot 0: plan 0 from", "robot 1: plan 0 from", "monitor: plan 0"))
 
         while demo.poll() is None and time.monotonic() < t_end and not team_up():
             time.sleep(0.2)

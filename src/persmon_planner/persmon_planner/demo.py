@@ -93,7 +93,7 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robots-per-process", type=int, default=None, metavar="K",
                    help="host K robot nodes in each persmon-fleet process (one executor; each robot still its own "
                         "node, namespace, parameters and liveliness); default: one process per robot while the "
-                        "robots fit the cores, else the robots spread evenly over one fleet per core")
+                        "robots fit the cores, else (walks) the robots spread evenly over one fleet per core")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
 
@@ -114,7 +114,7 @@ def _speed(text: str) -> float:
 def in_fleets(args: argparse.Namespace, specs, robots: int):
     """The node list with the robots grouped into fleet processes (``--robots-per-process``); a robot
     ``--lose-robot`` kills keeps a process of its own (killing a fleet would lose all its robots)."""
-    k = robots_per_process(robots, getattr(args, "robots_per_process", None))
+    k = robots_per_process(robots, getattr(args, "robots_per_process", None), kind=getattr(args, "kind", "walks"))
     lose = getattr(args, "lose_robot", None)
     return fleets(specs, k, keep=() if lose is None else (int(lose),))
 

@@ -177,7 +177,7 @@ def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) 
     if per_process <= 1:
         return list(specs)
     robots = [s for s in specs if s.executable == "robot" and int(s.parameters.get("robot_id", -1)) not in keep]
-    groups = [robots[i:i + per_process] for i in range(0, len(robots), per_process)]
+    groups = [g for g in (robots[i:i + per_process] for i in range(0, len(robots), per_process)) if len(g) > 1]
     out: list[NodeSpec] = []
     for s in specs:
         g = next((g for g in groups if g and g[0] is s), None)
@@ -190,9 +190,11 @@ def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) 
     return out
 
 
-def robots_per_process(robots: int, asked: int | None, cores: int | None = None) -> int:
+def robots_per_process(robots: int, asked: int | None, cores: int | None = None, kind: str = "walks") -> int:
     """``--robots-per-process``: ``asked`` when given (>= 1), else one process per robot while the robots
-    fit the cores and, beyond, as many robots per fleet as spread them evenly over the cores."""
+    fit the cores and, beyond, as many robots per fleet as spread them evenly over the cores.  Markov
+    teams keep a process per robot unless asked: a token holder's chain search (Algorithm 5) would hold
+    up the heartbeats of every robot in its executor, and the others judge it by those."""
     import math
     import os
 
@@ -201,4 +203,4 @@ def robots_per_process(robots: int, asked: int | None, cores: int | None = None)
             raise ValueError(f"--robots-per-process: expected an integer >= 1, got {asked}")
         return asked
     cores = cores or os.cpu_count() or 1
-    return 1 if robots <= cores else math.ceil(robots / cores)
+    return 1 if robots <= cores or kind != "walks" else math.ceil(robots / cores)
