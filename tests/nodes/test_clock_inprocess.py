@@ -83,3 +83,21 @@ def test_lockstep_clock_never_runs_a_window_past_the_slowest_reporter_and_sends_
     # messages, the keepalive (0.5 s) re-sends it 2 or 3 times (late joiners hear it)
     assert held and len(set(held)) == 1 and held[0] <= hold_at + window, held
     assert 2 <= len(held) <= 4, len(held)
+
+
+def test_clock_ignores_use_sim_time_with_one_warning(ros):
+    """``use_sim_time:=true`` (an easy slip: every other node takes it) would make the clock wait for its own
+    /clock forever; it is switched off with one warning, and time runs to ``stop_at``."""
+    got: list[float] = []
+    ros.driver.create_subscription(Clock, "/clock", lambda m: got.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    node = ros.add(ClockNode(context=ros.context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("speed", value=200.0), Parameter("rate", value=100.0),
+        Parameter("stop_at", value=20.0)]))
+    assert node.get_parameter("use_sim_time").value is False
+    t0 = time.monotonic()
+    with pytest.raises(SystemExit):
+        while time.monotonic() - t0 < 60:
+            ros.executor.spin_once(timeout_sec=0.01)
+    assert node.done
+    ros.spin_until(lambda: got and got[-1] == 20.0, timeout=10)
+    assert got and got[-1] == 20.0

@@ -12,7 +12,10 @@ import math
 import time
 from dataclasses import dataclass
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from persmon_msgs_json import Status, topics
@@ -51,10 +54,17 @@ class ClockNode(Node):
     lockstep), ``participants`` (progress reporters to hear before time starts; at ``stop_at`` the
     clock also waits, up to ``drain_timeout`` wall s, until every live reporter has reached it),
     ``lease`` and ``stall_timeout`` (wall s).
+
+    ``use_sim_time:=true`` (which every other persmon node takes) is ignored with a one-line warning:
+    the clock is the source of simulated time, and on /clock it would wait for itself forever.
     """
 
     def __init__(self, **kwargs) -> None:
         super().__init__("persmon_clock", **kwargs)
+        if self.get_parameter("use_sim_time").value:
+            self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, False)])
+            self.get_logger().warning("clock: use_sim_time:=true ignored (the clock publishes /clock from wall "
+                                      "time; on sim time it would wait for itself)")
         self.rate = float(self.declare_parameter("rate", 50.0).value)
         self.speed = float(self.declare_parameter("speed", 10.0).value)
         self.start = float(self.declare_parameter("start", 0.0).value)
@@ -85,10 +95,11 @@ class ClockNode(Node):
         self.max_lag = 0.0
         self.last_sent, self.last_sent_wall = -math.inf, -math.inf
         self.keepalive = 0.5
-        self.timer = self.create_timer(1.0 / self.rate, self.tick)
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.timer = self.create_timer(1.0 / self.rate, self.tick, clock=steady)
         if self.participants:
             self.discover()
-            self.discovery = self.create_timer(0.5, self.discover)
+            self.discovery = self.create_timer(0.5, self.discover, clock=steady)
         self.get_logger().info(f"clock: {self.pace}, {self.speed or 'max'}x at {self.rate} Hz, "
                                f"stop_at={self.stop_at or 'never'}")
 
