@@ -89,7 +89,11 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
     p.add_argument("--team-key", default="", metavar="FILE",
                    help="sign and verify every message with this team key (HMAC-SHA256; make one with "
-                        "'python -m persmon_msgs_json.auth FILE')")
+                        "'python -m persmon_msgs_json.auth FILE'; default: a fresh random key for the run, "
+                        "<out>/team.key, mode 0600)")
+    p.add_argument("--no-auth", action="store_true",
+                   help="no team key: the nodes accept unsigned messages (anyone on the ROS domain can forge "
+                        "visits, plans and commands)")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
 
@@ -209,13 +213,25 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
 
 
 def _key_path(args: argparse.Namespace) -> str:
-    """``--team-key`` as an absolute path (checked here, so a bad file fails before any node starts)."""
-    if not args.team_key:
-        return ""
-    from persmon_msgs_json.auth import load_key
+    """The run's team key file, absolute: ``--team-key`` (checked here, so a bad file fails before any node
+    starts), '' with ``--no-auth``, else a fresh random key in ``<out>/team.key`` (mode 0600), so a demo is
+    authenticated by default (issue 23: a flood of unsigned visits and commands for real robot ids got robots
+    declared lost and the team re-planned)."""
+    from persmon_msgs_json.auth import load_key, write_key
 
-    load_key(args.team_key)  # ValueError naming the file
-    return str(Path(args.team_key).resolve())
+    if getattr(args, "no_auth", False):
+        if args.team_key:
+            raise ValueError("--no-auth and --team-key: choose one")
+        return ""
+    if args.team_key:
+        load_key(args.team_key)  # ValueError naming the file
+        return str(Path(args.team_key).resolve())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out.resolve() / "team.key"
+    path.unlink(missing_ok=True)  # a key of an earlier run (and its mode) is not reused
+    write_key(path)
+    return str(path)
 
 
 def print_input(summary: dict) -> None:

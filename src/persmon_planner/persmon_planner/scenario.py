@@ -83,7 +83,8 @@ def patrol_nodes(
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``;
     with ``base_params["engine"] == "irsim"`` one ``base_sim`` in the root namespace serves every robot.
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
-    ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key.
+    ``team_key_file``: every node but the recorder signs and verifies its messages with this key (the clock
+    verifies the progress it paces by).
     ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message;
     ``robot_tick``: wall s between an ideal-motion walk robot's steps (each step of 22 processes costs the
     machine a wake-up; its visits are exact whatever the step)."""
@@ -147,6 +148,7 @@ def patrol_nodes(
         nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", "persmon_base_sim", bp, ""))
     if team_key_file:
         for s_ in nodes + extra:
-            if s_.executable in ("planner", "monitor", "robot", "base_sim", "markers", "viz", "world", "estimator"):
+            if s_.executable in ("clock", "planner", "monitor", "robot", "base_sim", "markers", "viz", "world",
+                                 "estimator"):
                 s_.parameters["team_key_file"] = str(team_key_file)
     return nodes + extra

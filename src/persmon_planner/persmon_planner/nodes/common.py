@@ -71,6 +71,10 @@ class InputGuard:
             self.auth = TeamAuth(load_key(key_file), sender=node.get_fully_qualified_name())
             node.get_logger().info("messages are signed and verified with the team key "
                                    f"(HMAC-SHA256, {key_file})")
+        else:
+            node.get_logger().warning("no team_key_file: this team is unauthenticated (any process on the ROS "
+                                      "domain can forge visits, plans and commands; persmon demo and the launch "
+                                      "file create a key per run, see docs/reliability.md)")
         self.counts: dict[str, dict[str, int]] = {}
         self.last_error = ""  # the traceback of the last ``errors`` entry (for tests and reports)
 
