@@ -10,6 +10,8 @@ TRUTH_EVENTS = "/persmon/truth/events"  # truth_events: the simulated world's gr
 TOKEN = "/persmon/token"
 STATUS = "/persmon/status"
 PARAMS = "/persmon/params"
+REPLAY_REQUEST = "/persmon/replay_request"  # status ``replay``: a (re)started monitor asks the robots for recent visits
+VISITS_REPLAY = "/persmon/visits_replay"  # the robots' answers (``visits`` batches), read by the monitor only
 CLOCK = "/clock"
 # one topic per reporter (DDS liveliness is per writer): robot_<id> and monitor publish the
 # simulated time they have processed (``status`` ``progress``)

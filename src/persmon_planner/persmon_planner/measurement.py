@@ -166,31 +166,33 @@ def believed_instance(inst, data: dict[str, Any]):
 
 
 class VisitFiles:
-    """``visits.csv`` in ``output_dir`` ('' = none) for a monitor with bounded history: walk-plan visits
-    older than ``history`` sim s (0 = keep all) are folded into the tracker's statistics and appended to
-    the file once (visit_log.VisitCsv)."""
+    """``visits.csv`` in ``output_dir`` ('' = none), append-only (visit_log.VisitLog: each accepted visit written
+    once, flushed and fsynced at every :meth:`write`), and the tracker's bounded history: walk-plan visits older
+    than ``history`` sim s (0 = keep all) are folded into its statistics (memory only: the file has them)."""
 
     def __init__(self, output_dir: str, history: float) -> None:
         self.output_dir, self.history = output_dir, float(history)
-        self.csv = None
+        self.log = None
 
-    def _csv(self, ids):
+    def open(self, resume: bool) -> None:
         from pathlib import Path
 
-        from .visit_log import VisitCsv
+        from .visit_log import VisitLog
 
-        self.csv = self.csv or VisitCsv(Path(self.output_dir) / "visits.csv", ids)
-        return self.csv
+        if self.output_dir and self.log is None:
+            self.log = VisitLog(Path(self.output_dir) / "visits.csv", resume=resume)
 
-    def fold(self, tracker: LatencyTracker, plan, ids, now: float) -> None:
+    def add(self, robot: int, vertex, arrive: float, depart: float, plan_id: int) -> None:
+        if self.log is not None:
+            self.log.add(robot, vertex, arrive, depart, plan_id)
+
+    def fold(self, tracker: LatencyTracker, plan, now: float) -> None:
         if self.history > 0 and plan is not None and plan.kind == "walks":
-            rows = tracker.fold(now - self.history)
-            if rows and self.output_dir:
-                self._csv(ids).archive(rows)
+            tracker.fold(now - self.history)
 
-    def write(self, tracker: LatencyTracker, ids) -> None:
-        if self.output_dir:
-            self._csv(ids).write(tracker)
+    def write(self) -> None:
+        if self.log is not None:
+            self.log.flush()
 
 
 class EndHold:

@@ -114,6 +114,8 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
+                  # a planner started again (respawn) publishes the plan in force, not a new plan from t = 0
+                  **({"state_file": str(Path(output_dir) / "planner_state.json")} if output_dir else {}),
                   **(planner_params or {})}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
@@ -127,7 +129,9 @@ def patrol_nodes(
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),
                                   "chain_search": bool(chain_search), "objective": objective,
-                                  "visit_batch": int(visit_batch)}
+                                  "visit_batch": int(visit_batch),
+                                  # started again while the team runs (respawn), a robot rejoins its schedule there
+                                  "rejoin": True}
         if base:
             params.update(motion="base", initial_pose=True)
         elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)

@@ -194,9 +194,10 @@ class BaseMotion:
 
     def publish_visit(self, v) -> None:
         node = self.node
-        node.outbox.append((wrap_for(node, topics.VISITS, Visit(
-            robot=node.robot_id, vertex=node.inst.ids[v.vertex], arrive=float(v.arrive), depart=float(v.depart),
-            plan_id=v.plan_id)), float(v.arrive), 1))
+        visit = Visit(robot=node.robot_id, vertex=node.inst.ids[v.vertex], arrive=float(v.arrive),
+                      depart=float(v.depart), plan_id=v.plan_id)
+        node.outbox.append((wrap_for(node, topics.VISITS, visit), float(v.arrive), 1))
+        node.history.add([visit])
         node.last_vertex, node.last_depart = v.vertex, float(v.depart)
         node.flush()
 

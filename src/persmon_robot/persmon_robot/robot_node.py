@@ -29,6 +29,7 @@ from persmon_planner.plans import plan_to_chains, plan_to_walks
 from .base_motion import stamp_s
 from .motion import JoinedMotion, MarkovMotion, WalkMotion
 from .pose import interpolate, next_visit, yaw_quaternion
+from .replay import VisitHistory, watch_first_clock
 from .token_ring import check_payload
 
 
@@ -51,7 +52,11 @@ class RobotNode(Node):
     ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz).
     ``step_on_clock``: also step on every /clock message that moves time (for a lockstep clock, which
     publishes only when time moves: the robot answers a jump at once instead of at its next tick, so
-    ``tick`` can be long and an idle team costs the machine few wake-ups)."""
+    ``tick`` can be long and an idle team costs the machine few wake-ups).
+    Restarts (docs/reliability.md): ``replay_keep`` (sim s of visits kept for a monitor's replay request,
+    persmon_robot.replay; 0 = none); ``rejoin`` (a robot started while the team runs reports no visit before
+    the first time it hears on /clock: it rejoins its schedule there instead of reporting its plan's visits
+    from the plan's start, which a previous run of it already reported)."""
 
     def __init__(self, **kwargs: Any) -> None:
         robot_id = kwargs.pop("robot_id", None)
@@ -104,6 +109,11 @@ class RobotNode(Node):
         self.visit_readers = max(1, int(self.declare_parameter("visit_readers", 1).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
+        self.history = VisitHistory(self.robot_id, float(self.declare_parameter("replay_keep", 10_000.0).value))
+        self.replay_pub = self.create_publisher(String, topics.VISITS_REPLAY, stream_qos())
+        subscribe_json(self, Status, topics.REPLAY_REQUEST, self.on_replay_request, stream_qos())
+        self.rejoin = bool(self.declare_parameter("rejoin", False).value)
+        self.first_clock = watch_first_clock(self) if self.rejoin else None
         self.base = None
         if self.motion_mode == "base":
             from .base_motion import BaseMotion
@@ -153,6 +163,18 @@ class RobotNode(Node):
             return
         self.report_box.append(rep)
         self.flush_reports()
+
+    def on_replay_request(self, req: Status) -> None:
+        """A (re)started monitor asks for the visits it may have missed (persmon_robot.replay)."""
+        from rclpy._rclpy_pybind11 import RCLError
+
+        if req.event != "replay" or self.silent():
+            return
+        for batch in self.history.answer(req):
+            try:
+                publish_json(self, self.replay_pub, batch)
+            except RCLError:  # a full queue: the monitor asks again
+                return
 
     def flush_reports(self) -> None:
         while self.report_box and self.report_pub.get_subscription_count() > 0:
@@ -339,6 +361,7 @@ class RobotNode(Node):
             chunk = new[i:i + b]
             msg = chunk[0] if len(chunk) == 1 else Visits(robot=self.robot_id, visits=chunk)
             self.outbox.append((wrap_for(self, topics.VISITS, msg), chunk[0].arrive, len(chunk)))
+        self.history.add(new)
 
     def report_progress(self, t: float) -> None:
         """Processed up to ``t`` (driving a base: up to its latest odometry, BaseMotion.known_until); every
@@ -381,6 +404,12 @@ class RobotNode(Node):
                     self.segments[1][0] <= self.base.keeper.horizon:
                 self.segments.pop(0)
             return
+        if self.rejoin and self.first_clock is not None:  # a restarted robot: no visit before it was running
+            if self.first_clock.value is None:
+                return
+            if self.t_done < self.first_clock.value:
+                self.t_done = self.first_clock.value
+                self.get_logger().info(f"robot {self.robot_id}: rejoining the schedule at t={self.t_done:g}")
         if t <= self.t_done or not self.segments:
             self.report_progress(t)
             return

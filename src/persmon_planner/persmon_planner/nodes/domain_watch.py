@@ -7,6 +7,11 @@ looks: a team has one planner, so a second publisher of ``/persmon/plan`` means 
 rogue node; with a team key its plans are dropped, see README "Authentication").  The check is
 cheap (a graph query) and runs every ``period`` wall s; the warning names the publishers and the
 domain, once per change of the set.
+
+A restart is not a second team: a SIGKILLed planner's endpoint stays in the graph until its DDS lease runs out
+(Fast DDS: 20 s), so a planner started again shows up beside its dead self under the same node name.  Two
+publishers that share one name are taken for a restart (logged once at info level) for ``restart_lease`` wall
+s; still both there after that, they are two live nodes (two teams with the same node names) and warned about.
 """
 
 from __future__ import annotations
@@ -21,8 +26,10 @@ from persmon_msgs_json import topics
 
 
 class DomainWatch:
-    def __init__(self, node: Node, period: float = 2.0) -> None:
-        self.node, self.period = node, float(period)
+    def __init__(self, node: Node, period: float = 2.0, restart_lease: float = 30.0) -> None:
+        self.node, self.period, self.restart_lease = node, float(period), float(restart_lease)
+        self.same_name_since: float | None = None
+        self.restarts = 0
         self.last_check = -float("inf")
         self.publishers: list[str] = []
         self.warned: tuple[str, ...] = ()
@@ -37,6 +44,16 @@ class DomainWatch:
         infos = self.node.get_publishers_info_by_topic(topics.PLAN)
         self.publishers = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
         key = tuple(self.publishers)
+        if len(key) > 1 and len(set(key)) == 1:  # one name: a restart while the old endpoint has not expired yet
+            if self.same_name_since is None:
+                self.same_name_since = wall
+                self.restarts += 1
+                self.node.get_logger().info(f"{key[0]} restarted: its old {topics.PLAN} endpoint is still in the graph "
+                                            f"until its DDS lease expires (not a second team)")
+            if wall - self.same_name_since <= self.restart_lease:
+                return
+        else:
+            self.same_name_since = None
         if len(key) > 1 and key != self.warned:
             self.warned = key
             self.episodes += 1
@@ -47,4 +64,5 @@ class DomainWatch:
                 "Give each team its own ROS_DOMAIN_ID.")
 
     def summary(self) -> dict[str, Any]:
-        return {"plan_publishers": list(self.publishers), "second_team_episodes": self.episodes}
+        return {"plan_publishers": list(self.publishers), "second_team_episodes": self.episodes,
+                "planner_restarts": self.restarts}

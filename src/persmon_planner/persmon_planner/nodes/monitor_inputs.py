@@ -28,15 +28,25 @@ class MonitorInputs:
     markov: bool
     predicted: dict[str, Any]
     attack_results: list[dict[str, Any]]
+    record_open: bool
+    dedup: Any
+    files: Any
+
+    def taking_visits(self) -> bool:
+        """Visits are recorded once the instance, a plan and the record (resumed or new) are in hand."""
+        return self.inst is not None and self.tracker is not None and self.record_open
 
     def on_visit(self, v: Visit) -> None:
-        if self.inst is None or self.tracker is None:
+        if not self.taking_visits():
             if len(self.early) >= 100_000:
                 raise MessageError("visit: more than 100000 visits before the instance; dropped")
             self.early.append(v)
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
+        if self.dedup.seen(v.robot, pos, v.arrive, v.depart):
+            return  # replayed, or already in the resumed record
         self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
+        self.files.add(v.robot, self.inst.ids[pos], v.arrive, v.depart, v.plan_id)
         self.live.visit(v.robot, v.arrive, v.depart)
 
     def on_visits(self, msg: Visit | Visits) -> None:
@@ -47,7 +57,7 @@ class MonitorInputs:
         vs = msg.visits
         if not vs:
             return
-        if self.inst is None or self.tracker is None:
+        if not self.taking_visits():
             if len(self.early) + len(vs) > 100_000:
                 raise MessageError("visits: more than 100000 visits before the instance; dropped")
             self.early.extend(vs)
@@ -57,10 +67,13 @@ class MonitorInputs:
             pos = [idx(v.vertex) for v in vs]
         except InstanceError as exc:
             raise MessageError(f"visits: {exc}") from None
-        add = self.tracker.add
-        for p, v in zip(pos, vs):
+        add, seen, log, ids = self.tracker.add, self.dedup.seen, self.files.add, self.inst.ids
+        new = [(p, v) for p, v in zip(pos, vs) if not seen(v.robot, p, v.arrive, v.depart)]
+        for p, v in new:
             add(p, v.arrive, v.depart, v.robot, v.plan_id)
-        self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
+            log(v.robot, ids[p], v.arrive, v.depart, v.plan_id)
+        if new:
+            self.live.visit(msg.robot, max(v.arrive for _, v in new), max(v.depart for _, v in new), count=len(new))
 
     def on_report(self, r: DetectionReport) -> None:
         """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""

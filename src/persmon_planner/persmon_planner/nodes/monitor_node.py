@@ -5,12 +5,16 @@ messages (against ``/persmon/truth/events`` when a simulated world publishes it;
 the team view from tokens and heartbeats (persmon_planner.measurement); loss detection (monitor_loss).
 Publishes ``/persmon/latency`` and a detection summary every ``report_period`` sim s; with ``output_dir``
 it writes ``visits.csv`` and ``summary.json`` there at every report and at shutdown.
+
+Restarts (docs/reliability.md): a monitor whose ``output_dir`` holds a record of the plan in force resumes it
+(visits.csv read back and appended to, never rewritten; summary.json replaced atomically), asks the robots for
+the visits it missed (``/persmon/replay_request``, answers on ``/persmon/visits_replay``) and drops repeats.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -24,6 +28,7 @@ from persmon_msgs_json import (
     Detection,
     DetectionReport,
     LatencyReport,
+    MessageError,
     Plan,
     Status,
     Token,
@@ -40,6 +45,7 @@ from ..detections import DetectionLedger
 from ..instance import instance_from_dict
 from ..monitoring import LatencyTracker, expected_gaps
 from ..stochastic.model import check_team_view
+from ..visit_log import VisitDedup, read_rows, same_plan, write_json_atomic
 from .common import (
     VisitPublishers,
     guard,
@@ -64,7 +70,9 @@ class MonitorNode(MonitorInputs, Node):
     loss detection (persmon_planner.liveness, nodes/liveness_ros):
     ``lease``, ``stuck_timeout``, ``join_timeout`` (wall s), ``loss_timeout`` (sim s; 0 = from the plan),
     ``replan``, ``replan_window`` (wall s), ``expected_lag`` and ``replan_delay`` (sim s); ``history`` (sim s
-    of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold)."""
+    of walk-plan visits kept one by one; 0 = all); ``stop_at`` and ``final_hold`` (measurement.EndHold);
+    ``dedup_window`` (sim s: a robot's visits this close to its latest are recognised when repeated),
+    ``replay_period`` (wall s between replay requests until every robot of the plan has answered; 0 = never)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(kwargs.pop("node_name", "persmon_monitor"), **kwargs)
@@ -86,6 +94,16 @@ class MonitorNode(MonitorInputs, Node):
         self.live = monitor_liveness(self)
         self.watch = self.live.watch
         self.files = ms.VisitFiles(self.output_dir, self.declare_parameter("history", 20000.0).value)
+        self.dedup = VisitDedup(float(self.declare_parameter("dedup_window", 30_000.0).value))
+        self.replay_period = float(self.declare_parameter("replay_period", 2.0).value)
+        self.record_open = False
+        self.resumed: list[dict[str, Any]] = []
+        self.inst_doc: dict[str, Any] | None = None
+        self.replay_pub = self.create_publisher(String, topics.REPLAY_REQUEST, stream_qos())
+        self.replay_answered: set[int] = set()
+        self.replay_requests = 0
+        self.replayed = 0
+        self.last_replay_request = -math.inf
         self.last_emit = 0.0
         self.status_log: list[dict[str, Any]] = []
         self.recovery: dict[str, Any] | None = None
@@ -108,6 +126,7 @@ class MonitorNode(MonitorInputs, Node):
             subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos()),
             subscribe_json(self, Plan, topics.PLAN, self.on_plan, latched_qos()),
             subscribe_json(self, (Visit, Visits), topics.VISITS, self.on_visits, stream_qos(), drain=1000),
+            subscribe_json(self, Visits, topics.VISITS_REPLAY, self.on_replayed, stream_qos(), drain=100),
             subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos()),
             subscribe_json(self, Token, topics.TOKEN, self.on_token, stream_qos()),
             subscribe_json(self, DetectionReport, topics.DETECTION_REPORTS, self.on_report, stream_qos()),
@@ -118,31 +137,130 @@ class MonitorNode(MonitorInputs, Node):
 
     # ------------------------------------------------------------------ inputs
     def on_instance(self, msg: InstanceMsg) -> None:
+        if self.inst is not None and msg.document == self.inst_doc:
+            return  # the same instance again (a restarted planner): keep what was measured on it
         inst = instance_from_dict(msg.document)
         inst.require_connected()  # InstanceError (logged and dropped) before any state changes
         if self.plan is not None:
             expected_gaps(inst, self.plan)  # the plan in force must fit the new instance
         self.inst = self.believed = inst
+        self.inst_doc = msg.document
         self.tracker = LatencyTracker(inst.n)
         if self.ledger is None or self.ledger.inst.n != inst.n:
             self.ledger = DetectionLedger(inst, rate=self.event_rate, start=now_s(self), lag=self.decision_lag)
         self.watch.diameter = float(np.max(inst.distance))
         if self.plan is not None:
             self.on_plan(self.plan)
+        self.take_early()
+
+    def take_early(self) -> None:
+        if not self.taking_visits():
+            return
         early, self.early = self.early, []
         for v in early:
             self.on_visit(v)
 
+    # ------------------------------------------------------------------ the record (restarts)
+    def open_record(self) -> None:
+        """With ``output_dir``: resume a record of this plan found there, else move an unrelated one aside
+        (``previous_<k>/``) and start a new one.  Called once, when the instance and the first plan are known."""
+        self.record_open = True
+        if not self.output_dir:
+            return
+        out = Path(self.output_dir)
+        csv_path, sum_path = out / "visits.csv", out / "summary.json"
+        prev = None
+        if sum_path.is_file():
+            try:
+                import json
+
+                prev = json.loads(sum_path.read_text())
+            except (OSError, ValueError):
+                prev = None
+        ours = (prev is not None and isinstance(prev.get("plans"), list) and csv_path.is_file()
+                and prev.get("instance") == self.inst.name
+                and any(isinstance(p, dict) for p in prev["plans"])
+                # the plan in force is in the record, or came after every plan in it (made while no monitor ran)
+                and (any(isinstance(p, dict) and same_plan(p, self.plan.to_dict()) for p in prev["plans"])
+                     or all(isinstance(p, dict) and isinstance(p.get("plan_id"), int)
+                            and p["plan_id"] < self.plan.plan_id for p in prev["plans"])))
+        rows = []
+        if ours:
+            try:
+                rows = read_rows(csv_path)
+                for r in rows:
+                    self.inst.idx(r[1])
+            except (OSError, ValueError, MessageError) as exc:
+                self.get_logger().warning(f"monitor: {csv_path} cannot be resumed ({exc})")
+                ours = False
+            except Exception as exc:  # noqa: BLE001 - an InstanceError: a vertex this instance lacks
+                self.get_logger().warning(f"monitor: {csv_path} is of another instance ({exc})")
+                ours = False
+        if not ours and (csv_path.exists() or sum_path.exists()):
+            k = 0
+            while (out / f"previous_{k}").exists():
+                k += 1
+            aside = out / f"previous_{k}"
+            aside.mkdir(parents=True)
+            for f in (csv_path, sum_path):
+                if f.exists():
+                    shutil.move(str(f), str(aside / f.name))
+            self.get_logger().warning(f"monitor: {out} held a record of another plan or instance; moved to {aside}")
+        self.files.open(resume=ours)
+        if ours:
+            for robot, vid, a, d, pid in rows:
+                pos = self.inst.idx(vid)
+                if not self.dedup.seen(robot, pos, a, d):
+                    self.tracker.add(pos, a, d, robot, pid)
+            known = [p for p in prev["plans"] if isinstance(p, dict)]
+            self.plans = known + [p for p in self.plans if not any(same_plan(p, q) for q in known)]
+            self.status_log = [e for e in prev.get("status", []) if isinstance(e, dict)] + self.status_log
+            self.attack_results = list(prev.get("attacks") or []) + self.attack_results
+            self.resumed = list((prev.get("record") or {}).get("resumed") or [])
+            self.resumed.append({"time": now_s(self), "visits_read": len(rows),
+                                 "torn_bytes": self.files.log.torn if self.files.log else 0})
+            self.get_logger().info(f"monitor: resumed the record in {out}: {len(rows)} visits, "
+                                   f"plans {[p.get('plan_id') for p in self.plans]}")
+        self.write_outputs(now_s(self))
+
+    def on_replayed(self, msg: Visits) -> None:
+        """A robot's answer to a replay request: its recent visits, repeats dropped (visit_log.VisitDedup)."""
+        self.replay_answered.add(msg.robot)
+        self.replayed += len(msg.visits)
+        if msg.visits:
+            self.on_visits(msg)
+
+    def request_replay(self) -> None:
+        """Until every robot of the plan has answered: ask every ``replay_period`` wall s for recent visits."""
+        if self.plan is None or self.replay_period <= 0:
+            return
+        missing = sorted({r.robot for r in self.plan.robots} - self.replay_answered)
+        wall = time.monotonic()
+        if not missing or wall - self.last_replay_request < self.replay_period:
+            return
+        self.last_replay_request = wall
+        self.replay_requests += 1
+        publish_json(self, self.replay_pub, Status(event="replay", time=now_s(self),
+                                                   data={"monitor": self.get_fully_qualified_name(),
+                                                         "robots": missing}))
+
     def on_plan(self, plan: Plan) -> None:
         if self.inst is not None:
             expected_gaps(self.inst, plan)  # MessageError on a vertex or edge the instance lacks, before any change
+        if self.plan is not None and plan is not self.plan and same_plan(plan.to_dict(), self.plan.to_dict()):
+            return  # the plan in force again (a restarted planner republishes it)
         if self.plan is not plan:
             self.plans.append(plan.to_dict())
             self.get_logger().info(f"monitor: plan {plan.plan_id} ({plan.kind}, {len(plan.robots)} robots)")
         self.plan = plan
         if self.inst is None:
             return
-        self.watch_plan(plan)
+        if not self.record_open:
+            self.open_record()
+            self.watch_plan(plan)
+            self.take_early()
+        else:
+            self.watch_plan(plan)
         if plan.kind == "markov":
             self.view.start(self.inst, plan)
             self.predicted = ms.predicted_objective(self.inst, plan)
@@ -190,6 +308,7 @@ class MonitorNode(MonitorInputs, Node):
         now = now_s(self)
         self.visit_publishers.check(len(self.plan.robots) if self.plan is not None else 0)
         self.domain.check()
+        self.request_replay()
         self.live.tick(now)
         if self.end.due(now):
             self.last_report = -math.inf  # the final report goes out now
@@ -198,7 +317,7 @@ class MonitorNode(MonitorInputs, Node):
         if now - self.last_report >= self.report_period:
             self.last_report = now
             if self.tracker is not None:
-                self.files.fold(self.tracker, self.plan, self.inst.ids, now)
+                self.files.fold(self.tracker, self.plan, now)
             rep = self.report(now)
             if rep is not None:
                 publish_json(self, self.lat_pub, rep)
@@ -218,15 +337,17 @@ class MonitorNode(MonitorInputs, Node):
                 "plan": self.plan.to_dict() if self.plan else None, "detections": det.data if det else None,
                 "status": self.status_log, "attacks": self.attack_results, "distributed": self.view.stats,
                 "recovery": rec, "liveness": self.live.summary(now), "plans": self.plans,
-                "input": guard(self).summary(), "domain": self.domain.summary()}
+                "input": guard(self).summary(), "domain": self.domain.summary(),
+                "record": {"resumed": self.resumed, "duplicates_dropped": self.dedup.duplicates,
+                           "replay_requests": self.replay_requests, "replay_answered": sorted(self.replay_answered),
+                           "replayed_visits": self.replayed}}
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:
         self.last_write = time.monotonic()
         out = Path(self.output_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(self.summary(now, rep), indent=1) + "\n")
-        if self.tracker is not None and self.inst is not None:
-            self.files.write(self.tracker, self.inst.ids)
+        self.files.write()  # the visits first: a summary never counts visits the file lacks
+        write_json_atomic(out / "summary.json", self.summary(now, rep))
 
     def on_shutdown(self) -> None:
         now = now_s(self)

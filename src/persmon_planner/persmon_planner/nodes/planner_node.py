@@ -28,7 +28,9 @@ class PlannerNode(Node):
     the first plan keeps every vertex's violation probability under it, latency.robustness, and re-plans
     after a loss keep the model, see :meth:`replan_robust`) with ``speed_cv``, ``stop_rate``,
     ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
-    of ``persmon plan``) as the first plan instead of planning."""
+    of ``persmon plan``) as the first plan instead of planning; ``state_file`` ('' = none): every plan published
+    is saved there (atomically), and a planner that starts and finds a plan of its instance there publishes that
+    plan in force again (same id and start) instead of a new plan from t = 0 (a restart, docs/reliability.md)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("persmon_planner", **kwargs)
@@ -48,6 +50,7 @@ class PlannerNode(Node):
         self.stop_mean = float(self.declare_parameter("stop_mean", 0.0).value)
         self.risk_runs = int(self.declare_parameter("risk_runs", 1000).value)
         self.plan_file = str(self.declare_parameter("plan_file", "").value)  # publish this walk plan first
+        self.state_file = str(self.declare_parameter("state_file", "").value)
         self.inst_pub = self.create_publisher(String, topics.INSTANCE, latched_qos())
         self.plan_pub = self.create_publisher(String, topics.PLAN, latched_qos())
         self.status_sub = subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
@@ -68,6 +71,11 @@ class PlannerNode(Node):
             self.inst = None
             return
         publish_json(self, self.inst_pub, InstanceMsg(document=instance_to_dict(self.inst)))
+        resumed = self.resume_state()
+        if resumed is not None:
+            self.plan_id = resumed.plan_id
+            self.publish_plan(resumed)
+            return
         if self.plan_file:
             from ..plans import plan_to_walks
 
@@ -131,11 +139,43 @@ class PlannerNode(Node):
             return None
         return plan
 
+    def resume_state(self) -> Plan | None:
+        """The plan in force saved in ``state_file`` by a previous run of this planner, if it fits the instance."""
+        import json
+        from pathlib import Path
+
+        from ..plans import plan_to_chains, plan_to_walks
+
+        if not self.state_file or not Path(self.state_file).is_file():
+            return None
+        try:
+            doc = json.loads(Path(self.state_file).read_text())
+            if doc.get("instance") != self.inst.name:
+                raise ValueError(f"instance: {str(doc.get('instance'))[:40]!r}, this planner's is {self.inst.name!r}")
+            plan = Plan.from_doc(doc.get("plan"))
+            (plan_to_walks if plan.kind == "walks" else plan_to_chains)(self.inst, plan)  # ids checked
+        except (OSError, ValueError, MessageError, InstanceError, AttributeError) as exc:
+            self.get_logger().warning(f"state_file {self.state_file!r}: {exc}; planning afresh")
+            return None
+        self.get_logger().info(f"resuming plan {plan.plan_id} (start {plan.start_time:g}) from {self.state_file}")
+        return plan
+
+    def save_state(self, plan: Plan) -> None:
+        if not self.state_file:
+            return
+        from ..visit_log import write_json_atomic
+
+        try:
+            write_json_atomic(self.state_file, {"instance": self.inst.name, "plan": plan.to_dict()})
+        except OSError as exc:
+            self.get_logger().error(f"state_file {self.state_file!r}: {exc}")
+
     def publish_plan(self, plan: Plan | None) -> None:
         if plan is None:
             return
         self.plan = plan
         self.agreed = {}
+        self.save_state(plan)
         publish_json(self, self.plan_pub, plan)
         self.get_logger().info(f"published plan {plan.plan_id} ({plan.kind}, {len(plan.robots)} robots, "
                                f"start {plan.start_time:g})")
