@@ -295,8 +295,9 @@ def test_every_subscription_survives_any_document(team, who, topic):
     # the node still does its job with valid input afterwards
     feed_and_check(node, topics.INSTANCE, json.dumps(team.instance_doc)) if who != "planner" else None
     if who == "monitor":
-        n = len(node.tracker)
-        assert feed_and_check(node, topics.VISITS, json.dumps(team.visit_doc)) == "accepted"
+        n = len(node.tracker)  # a visit it has not seen (a repeat is recognised and not counted twice)
+        fresh = dict(team.visit_doc, arrive=1000.0 + n, depart=1001.0 + n)
+        assert feed_and_check(node, topics.VISITS, json.dumps(fresh)) == "accepted"
         assert len(node.tracker) == n + 1 and node.tracker.vertex[-1] == 1
     elif who == "robot":
         doc = dict(team.plan_doc, plan_id=10_000 + len(outcomes))

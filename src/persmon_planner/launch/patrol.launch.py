@@ -13,6 +13,8 @@ of every persmon topic, /clock, the markers and poses in ``bag`` (default ``pers
 Authenticated by default: a fresh random team key for the run (``team.key``, mode 0600, in ``output_dir``
 or else a new ``persmon_run_*`` folder under the system's temporary directory) is handed to every node;
 ``team_key_file:=FILE`` uses a key of yours, ``auth:=false`` runs without one (docs/reliability.md).
+``respawn:=true`` starts a node that dies again (launch's ``respawn``; the clock excepted); with ``output_dir``
+the monitor resumes its record and the planner its plan in force.
 """
 
 import tempfile
@@ -29,7 +31,7 @@ from persmon_planner.scenario import patrol_nodes
 ARGS = {"robots": "3", "instance": "", "kind": "walks", "algorithm": "", "objective": "random", "seed": "0",
         "speed": "20.0", "stop_at": "0.0", "output_dir": "", "motion": "ideal", "speed_cv": "0.0",
         "stop_rate": "0.0", "stop_mean": "0.0", "max_speed": "1.0", "engine": "kinematic",
-        "viz": "true", "record": "false", "bag": "", "auth": "true", "team_key_file": ""}
+        "viz": "true", "record": "false", "bag": "", "auth": "true", "team_key_file": "", "respawn": "false"}
 
 
 def _team_key(a: dict) -> str:
@@ -61,8 +63,11 @@ def _nodes(context, *args, **kwargs):
                          base_params={**{k: float(a[k]) for k in ("speed_cv", "stop_rate", "stop_mean", "max_speed")},
                                       "engine": a["engine"]},
                          viz=a["viz"].lower() in ("true", "1", "yes"), record=record, team_key_file=_team_key(a))
+    # respawn:=true: launch starts a node that dies again (not the clock: time would restart from `start`)
+    respawn = a["respawn"].lower() in ("true", "1", "yes")
     return [Node(package=s.package, executable=s.executable, name=s.name, namespace=s.namespace or None,
-                 parameters=[s.parameters], output="screen") for s in specs]
+                 parameters=[s.parameters], output="screen", respawn=respawn and s.executable != "clock",
+                 respawn_delay=1.0) for s in specs]
 
 
 def generate_launch_description() -> LaunchDescription:

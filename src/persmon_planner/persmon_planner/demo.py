@@ -94,6 +94,9 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-auth", action="store_true",
                    help="no team key: the nodes accept unsigned messages (anyone on the ROS domain can forge "
                         "visits, plans and commands)")
+    p.add_argument("--respawn", action="store_true",
+                   help="start a node that dies again (not the clock), and report each restart; the monitor resumes "
+                        "its record, the planner its plan in force, a robot its schedule (docs/reliability.md)")
     p.add_argument("--lose-at", type=float, default=None, metavar="T",
                    help="simulated time of the kill (default: a third of the duration)")
 

@@ -84,9 +84,10 @@ def _own_group() -> None:
         pass
 
 
-def launch(specs, out: Path) -> list[tuple[str, subprocess.Popen]]:
+def launch(specs, out: Path, append: bool = False) -> list[tuple[str, subprocess.Popen]]:
     """Start each node as a process (its console script) in its own process group, logs in
-    ``out/logs``.  If one fails to start, the ones already started are stopped."""
+    ``out/logs`` (``append``: after what an earlier run of the node logged, for a respawn).  If one fails
+    to start, the ones already started are stopped."""
     bindir = Path(sys.executable).parent
     (out / "logs").mkdir(parents=True, exist_ok=True)
     procs: list[tuple[str, subprocess.Popen]] = []
@@ -94,7 +95,7 @@ def launch(specs, out: Path) -> list[tuple[str, subprocess.Popen]]:
         for s in specs:
             exe = bindir / s.script
             cmd = [str(exe) if exe.exists() else s.script] + s.ros_args()
-            with open(out / "logs" / f"{s.name}.log", "w") as log:
+            with open(out / "logs" / f"{s.name}.log", "a" if append else "w") as log:
                 procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
                                                        preexec_fn=_own_group)))
     except BaseException:
@@ -182,6 +183,7 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
     stop_at = float(next(s for s in specs if s.executable == "clock").parameters["stop_at"])
     lose_at = args.lose_at if args.lose_at is not None else stop_at / 3
     t0 = time.monotonic()
+    restarts: list[dict] = []
     while clock.poll() is None:
         if victim is not None and victim.poll() is None and _sim_time(out) >= lose_at:
             victim.kill()
@@ -193,15 +195,49 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
                   f"that part; pass a larger --timeout (or --speed) to finish it", file=sys.stderr)
             return 1
         dead = [n for n, p in procs if p.poll() is not None and n != "persmon_clock" and p is not victim]
+        if dead and getattr(args, "respawn", False):
+            respawn(dead, specs, out, procs, restarts)
+            dead = [n for n in dead if len([r for r in restarts if r["node"] == n and r["quick"]]) >= CRASH_LOOP]
         if dead:
             print(f"persmon demo: node(s) exited early: {dead} (see {out / 'logs'})", file=sys.stderr)
             return 1
         time.sleep(0.2)
+    if getattr(args, "respawn", False):
+        print(f"persmon demo: {len(restarts)} restarts" + (": " + ", ".join(
+            f"{r['node']} at t~{r['time']:g}" for r in restarts) if restarts else ""), flush=True)
     if not wait_caught_up(out, stop_at, timeout=args.drain_timeout):
         print(f"persmon demo: the monitor did not hold every visit within {args.drain_timeout:g} s "
               f"(the machine cannot keep up)", file=sys.stderr)
     time.sleep(0.5)  # the recorder and the viz node hear the last visits too
     return 0
+
+
+CRASH_LOOP = 3  # a node that died this many times within QUICK wall s of its start is not respawned again
+QUICK = 2.0
+
+
+def respawn(dead: list[str], specs, out: Path, procs: list[tuple[str, subprocess.Popen]], restarts: list[dict]) -> None:
+    """``--respawn``: start each dead node again (its log continues), report it, and note it in ``restarts``
+    (also written to ``<out>/restarts.json``).  A restarted monitor resumes its record, a planner its plan in
+    force, a robot its schedule at the current time (docs/reliability.md)."""
+    by_name = {s.name: s for s in specs}
+    for name in dead:
+        k = next(i for i, (n, _) in enumerate(procs) if n == name)
+        old = procs[k][1]
+        lived = time.monotonic() - getattr(old, "persmon_started", 0.0)
+        prev = [r for r in restarts if r["node"] == name]
+        if prev and prev[-1]["quick"] and len([r for r in prev if r["quick"]]) >= CRASH_LOOP:
+            continue
+        new = launch([by_name[name]], out, append=True)[0][1]
+        new.persmon_started = time.monotonic()  # type: ignore[attr-defined]
+        procs[k] = (name, new)
+        t = _sim_time(out)
+        restarts.append({"node": name, "time": t, "exit_code": old.returncode, "quick": lived < QUICK})
+        print(f"persmon demo: restarted {name} (exit code {old.returncode}) at t~{t:g}", flush=True)
+    try:
+        (out / "restarts.json").write_text(json.dumps(restarts, indent=1) + "\n")
+    except OSError:
+        pass
 
 
 def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tuple[int, dict | None]:

@@ -50,6 +50,7 @@ class RobotLiveness:
     lost_visit: float = -INF  # its last visit when declared lost
     behind: bool = False  # currently lagging by more than its limit
     max_lag: float = 0.0
+    progress_heard: bool = False  # a progress report of this robot's current process has been heard
 
 
 @dataclass
@@ -92,6 +93,15 @@ class LivenessWatch:
         (default ``t``; earlier when visits wait in its outbox)."""
         st = self.robot(r)
         c = t if complete is None else min(t, complete)
+        if not st.progress_heard or int(sent) < st.sent:
+            # the first report heard (a monitor started while the team runs), or a robot started again (its count
+            # restarts at 0): the visits it published before count as received; a resumed record and the robots'
+            # replay hold them (docs/reliability.md)
+            st.received = max(st.received, int(sent)) if st.progress_heard is False and int(sent) >= st.sent \
+                else int(sent)
+            st.progress_heard = True
+            st.sent = int(sent)
+            st.pending.clear()
         if int(sent) >= st.sent:
             st.sent, st.complete = int(sent), max(st.complete, c)
             st.pending.append((st.sent, st.complete))

@@ -36,23 +36,24 @@ class MonitorInputs:
         """Visits are recorded once the instance, a plan and the record (resumed or new) are in hand."""
         return self.inst is not None and self.tracker is not None and self.record_open
 
-    def on_visit(self, v: Visit) -> None:
+    def on_visit(self, v: Visit, live: bool = True) -> None:
         if not self.taking_visits():
             if len(self.early) >= 100_000:
                 raise MessageError("visit: more than 100000 visits before the instance; dropped")
             self.early.append(v)
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
-        if self.dedup.seen(v.robot, pos, v.arrive, v.depart):
-            return  # replayed, or already in the resumed record
-        self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
-        self.files.add(v.robot, self.inst.ids[pos], v.arrive, v.depart, v.plan_id)
-        self.live.visit(v.robot, v.arrive, v.depart)
+        if not self.dedup.seen(v.robot, pos, v.arrive, v.depart):  # else replayed, or in the resumed record
+            self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
+            self.files.add(v.robot, self.inst.ids[pos], v.arrive, v.depart, v.plan_id)
+        if live:  # the count of the robot's live stream (its progress reports how many it published there)
+            self.live.visit(v.robot, v.arrive, v.depart)
 
-    def on_visits(self, msg: Visit | Visits) -> None:
-        """A ``visit`` or a robot's ``visits`` batch: every vertex checked before any is recorded."""
+    def on_visits(self, msg: Visit | Visits, live: bool = True) -> None:
+        """A ``visit`` or a robot's ``visits`` batch: every vertex checked before any is recorded.  ``live``:
+        from ``/persmon/visits`` (counted for liveness), not a replay."""
         if isinstance(msg, Visit):
-            self.on_visit(msg)
+            self.on_visit(msg, live)
             return
         vs = msg.visits
         if not vs:
@@ -60,7 +61,7 @@ class MonitorInputs:
         if not self.taking_visits():
             if len(self.early) + len(vs) > 100_000:
                 raise MessageError("visits: more than 100000 visits before the instance; dropped")
-            self.early.extend(vs)
+            self.early.extend(vs if live else [])  # a replay before the record is open is asked for again
             return
         idx = self.inst.idx
         try:
@@ -72,8 +73,8 @@ class MonitorInputs:
         for p, v in new:
             add(p, v.arrive, v.depart, v.robot, v.plan_id)
             log(v.robot, ids[p], v.arrive, v.depart, v.plan_id)
-        if new:
-            self.live.visit(msg.robot, max(v.arrive for _, v in new), max(v.depart for _, v in new), count=len(new))
+        if live:
+            self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
 
     def on_report(self, r: DetectionReport) -> None:
         """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""

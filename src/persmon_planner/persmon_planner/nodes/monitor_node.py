@@ -225,14 +225,16 @@ class MonitorNode(MonitorInputs, Node):
 
     def on_replayed(self, msg: Visits) -> None:
         """A robot's answer to a replay request: its recent visits, repeats dropped (visit_log.VisitDedup)."""
+        if not self.taking_visits():
+            return  # asked again once the record is open
         self.replay_answered.add(msg.robot)
         self.replayed += len(msg.visits)
         if msg.visits:
-            self.on_visits(msg)
+            self.on_visits(msg, live=False)
 
     def request_replay(self) -> None:
         """Until every robot of the plan has answered: ask every ``replay_period`` wall s for recent visits."""
-        if self.plan is None or self.replay_period <= 0:
+        if self.plan is None or self.replay_period <= 0 or not self.taking_visits():
             return
         missing = sorted({r.robot for r in self.plan.robots} - self.replay_answered)
         wall = time.monotonic()

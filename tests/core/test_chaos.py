@@ -1,0 +1,41 @@
+"""Chaos (issue 23): over 20,000 sim s with 4 robots a random node (planner, monitor, world, a robot) is SIGKILLed
+every 1,000-3,000 sim s and respawned (tools/chaos.py, the supervisor of ``persmon demo --respawn``).  Every visit
+a robot published, recorded by an independent subscriber, is in visits.csv exactly once, and the monitor's
+latency table equals a recomputation from those visits.  Lockstep clock: the result does not depend on load."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def load_tool():
+    spec = importlib.util.spec_from_file_location("chaos_tool", ROOT / "tools" / "chaos.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_max_gaps_by_hand():
+    tool = load_tool()
+    visits = [(0, "a", 0.0, 1.0), (1, "a", 0.5, 4.0), (0, "a", 6.0, 6.0), (1, "b", 2.0, 2.0), (0, "a", 7.0, 7.0)]
+    assert tool.max_gaps(["a", "b", "c"], visits) == {"a": 2.0, "b": None, "c": None}
+
+
+@pytest.mark.timeout(900)
+def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_path):
+    tool = load_tool()
+    res = tool.run_chaos(tmp_path / "chaos", duration=20_000.0, robots=4, speed=200.0, seed=3, timeout=800.0,
+                         quiet=True)
+    kinds = {k["node"].split("_")[1] for k in res["kills"]}
+    assert len(res["kills"]) >= 5 and len(res["restarts"]) >= len(res["kills"]), res["kills"]
+    assert kinds >= {"monitor", "robot"}, res["kills"]
+    gaps = [b["time"] - a["time"] for a, b in zip(res["kills"], res["kills"][1:])]
+    assert all(g >= 1000.0 for g in gaps), gaps
+    assert res["distinct"] > 1000 and res["missing"] == 0 and res["extra"] == 0 and res["twice"] == 0, res
+    assert not res["latency_mismatch"], res["latency_mismatch"]
+    assert res["ok"], res
