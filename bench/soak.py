@@ -8,6 +8,11 @@ evaluation of the plan.  Prints one table; writes bench/out/soak/soak.json.
 
     .venv/bin/python bench/soak.py                        # 10^6 sim s
     .venv/bin/python bench/soak.py --duration 100000      # checkpoints 10^4, 10^5
+    .venv/bin/python bench/soak.py --chaos                # 10^5 sim s, a node SIGKILLed every 1,000-3,000 sim s
+
+``--chaos`` (tools/chaos.py, docs/reliability.md): 4 robots, a random planner, monitor, world or robot killed
+and respawned every 1,000-3,000 sim s; the table counts the kills and checks every published visit is in
+visits.csv once and the latency table equals a recomputation from them.  Writes bench/out/soak/chaos.json.
 """
 
 from __future__ import annotations
@@ -38,7 +43,12 @@ def main() -> int:
     ap.add_argument("--window", type=float, default=1000.0, help="lockstep window, sim s")
     ap.add_argument("--report-period", type=float, default=1000.0, help="monitor report period, sim s")
     ap.add_argument("--timeout", type=float, default=3600.0, help="wall s")
+    ap.add_argument("--chaos", action="store_true", help="chaos mode (default duration 10^5 sim s)")
+    ap.add_argument("--speed", type=float, default=300.0, help="chaos: the lockstep clock's top speed")
+    ap.add_argument("--seed", type=int, default=1, help="chaos: seed of the kills")
     a = ap.parse_args()
+    if a.chaos:
+        return chaos(a)
     from persmon_msgs_json import Plan
     from persmon_planner.demo_processes import _sim_time, launch, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
@@ -110,6 +120,39 @@ def main() -> int:
                                                "visits": s["visits"], "load": load,
                                                "load_end": os.getloadavg()[0]}, indent=1) + "\n")
     return code
+
+
+def chaos(a) -> int:
+    import importlib.util
+    from collections import Counter
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "chaos.py"
+    spec = importlib.util.spec_from_file_location("chaos_tool", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    duration = a.duration if a.duration != 1e6 else 1e5
+    load = os.getloadavg()[0]
+    print(f"# soak --chaos: 4 robots, {duration:g} sim s, lockstep up to {a.speed:g}x, a kill every 1000-3000 sim s "
+          f"(seed {a.seed}); {os.cpu_count()} cores, load average {load:.1f}", flush=True)
+    res = tool.run_chaos(OUT / "chaos", duration=duration, robots=4, speed=a.speed, seed=a.seed, timeout=a.timeout,
+                         quiet=True)
+    kinds = Counter(k["node"].replace("persmon_", "").split("_")[0] for k in res["kills"])
+    gaps = [b["time"] - x["time"] for x, b in zip(res["kills"], res["kills"][1:])]
+    print(f"\n{'kills':>6} {'planner':>8} {'monitor':>8} {'world':>6} {'robot':>6} {'restarts':>9} {'published':>10} "
+          f"{'distinct':>9} {'in csv':>7} {'missing':>8} {'extra':>6} {'twice':>6} {'latency':>8} {'plans':>6} "
+          f"{'wall s':>7} {'x':>5}")
+    print(f"{len(res['kills']):>6} {kinds['planner']:>8} {kinds['monitor']:>8} {kinds['world']:>6} "
+          f"{kinds['robot']:>6} {len(res['restarts']):>9} {res['published']:>10} {res['distinct']:>9} "
+          f"{res['recorded']:>7} {res['missing']:>8} {res['extra']:>6} {res['twice']:>6} "
+          f"{'equal' if not res['latency_mismatch'] else 'DIFFER':>8} {len(res['plans']):>6} {res['wall']:>7.0f} "
+          f"{duration / max(res['wall'], 1e-9):>5.0f}")
+    print(f"kill spacing {min(gaps, default=0):.0f}..{max(gaps, default=0):.0f} sim s; replay: "
+          f"{(res['record'] or {}).get('replayed_visits')} visits replayed to the last monitor, "
+          f"{(res['record'] or {}).get('duplicates_dropped')} repeats dropped; load average at the end "
+          f"{os.getloadavg()[0]:.1f}")
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "chaos.json").write_text(json.dumps({**res, "load": load}, indent=1, default=str) + "\n")
+    return 0 if res["ok"] else 1
 
 
 if __name__ == "__main__":

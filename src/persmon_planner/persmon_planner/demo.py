@@ -32,6 +32,9 @@ from .scenario import default_instance_path, patrol_nodes
 def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--instance", default="", help="instance file (default: the shipped one)")
     p.add_argument("--kind", default="walks", choices=["walks", "markov"], help="latency walks or Markov chains")
+    p.add_argument("--plan", default="", metavar="FILE",
+                   help="run this plan (JSON of 'persmon plan': walks or Markov chains) on the instance instead of "
+                        "planning; refused, naming the field, if its vertices or robots do not fit the instance")
     p.add_argument("--algorithm", default="",
                    help="planner (walks: default orienteering-greedy; markov: default regions)")
     p.add_argument("--distributed", action="store_true",
@@ -157,7 +160,8 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     from .plotting import save_partition_figure
     from .stochastic.api import MarkovPolicy, evaluate_markov
 
-    robots = args.robots or 3
+    plan_file = getattr(args, "plan_file", None)
+    robots = len(plan_file.robots) if plan_file is not None else (args.robots or 3)
     algorithm = args.algorithm or "regions"
     duration = args.duration or 4000.0
     out = Path(args.out)
@@ -170,6 +174,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          world_params={"change_at": float(args.change_at),
                                        "change_psi_factor": float(args.change_psi),
                                        "change_duration_factor": float(args.change_duration)},
+                         planner_params=None if plan_file is None else {"plan_file": str(Path(args.plan).resolve())},
                          team_key_file=_key_path(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
           f"{', distributed local moves' if args.distributed else ''}, {duration:g} sim s at {args.speed or 'max'}x",
@@ -339,6 +344,12 @@ def run_demo(args: argparse.Namespace) -> int:
     inst_path = args.instance or str(default_instance_path())
     inst = load_instance(inst_path)
     inst.require_connected()
+    args.plan_file = None
+    if getattr(args, "plan", ""):
+        from .plan_file import load_plan_file
+
+        args.plan_file = load_plan_file(args.plan, inst, robots=args.robots)  # ValueError naming the field
+        args.kind = args.plan_file.kind
     if args.kind == "markov":
         return run_markov_demo(args, inst, inst_path)
     from .latency.robustness import NoiseModel, plan_latency_robust
@@ -371,6 +382,12 @@ def run_demo(args: argparse.Namespace) -> int:
                           "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
         print(f"persmon demo: --risk {args.risk:g}: lengths inflated by {rp.inflation:g} for the plan, "
               f"{robots} robots ({rp.robots_nominal} for exact travel)", flush=True)
+    elif args.plan_file is not None:
+        from .plans import plan_to_walks as _walks
+
+        pre_walks, robots = list(_walks(inst, args.plan_file).values()), len(args.plan_file.robots)
+        planner_params = {"plan_file": str(Path(args.plan).resolve())}
+        print(f"persmon demo: running the plan in {args.plan} ({robots} robots)", flush=True)
     else:
         pre = plan_latency(inst, args.algorithm, robots=args.robots or None)
         pre_walks, robots = pre.walks, pre.robots

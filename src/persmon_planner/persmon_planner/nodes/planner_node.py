@@ -27,10 +27,11 @@ class PlannerNode(Node):
     and ``seed`` (markov), ``graph_latency`` (r(v) for .graph maps); walks for noisy travel: ``risk`` (> 0:
     the first plan keeps every vertex's violation probability under it, latency.robustness, and re-plans
     after a loss keep the model, see :meth:`replan_robust`) with ``speed_cv``, ``stop_rate``,
-    ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
-    of ``persmon plan``) as the first plan instead of planning; ``state_file`` ('' = none): every plan published
-    is saved there (atomically), and a planner that starts and finds a plan of its instance there publishes that
-    plan in force again (same id and start) instead of a new plan from t = 0 (a restart, docs/reliability.md)."""
+    ``stop_mean``, ``risk_runs``; ``plan_file``: publish this plan (JSON
+    of ``persmon plan``: walks or Markov chains) as the first plan instead of planning; ``state_file`` ('' = none):
+    every plan published is saved there (atomically), and a planner that starts and finds a plan of its instance
+    there publishes that plan in force again (same id and start) instead of a new plan from t = 0 (a restart,
+    docs/reliability.md)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("persmon_planner", **kwargs)
@@ -77,12 +78,13 @@ class PlannerNode(Node):
             self.publish_plan(resumed)
             return
         if self.plan_file:
-            from ..plans import plan_to_walks
+            from ..plans import plan_to_chains, plan_to_walks
 
             try:
                 with open(self.plan_file) as fh:
                     plan = Plan.from_json(fh.read())
-                plan_to_walks(self.inst, plan)  # every id checked against the instance
+                (plan_to_chains if plan.kind == "markov" else plan_to_walks)(self.inst, plan)  # every id checked
+                self.kind = plan.kind  # re-plans after a loss make plans of the same kind
             except (OSError, MessageError, InstanceError, ValueError) as exc:
                 self.get_logger().error(f"plan_file {self.plan_file!r}: {exc}; publishing nothing")
                 return
