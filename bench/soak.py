@@ -60,7 +60,7 @@ def main() -> int:
     robots = plan_latency(inst, "orienteering-greedy").robots
     checkpoints = [c for c in (1e4, 1e5, 1e6) if c <= a.duration] or [a.duration]
     OUT.mkdir(parents=True, exist_ok=True)
-    for f in ("summary.json", "visits.csv"):
+    for f in ("summary.json", "visits.csv", "planner_state.json"):  # a new run: no record or plan to resume
         (OUT / f).unlink(missing_ok=True)
     specs = patrol_nodes(robots=robots, algorithm="orienteering-greedy", speed=0.0, stop_at=a.duration,
                          output_dir=str(OUT), report_period=a.report_period, pace="lockstep", window=a.window,

@@ -26,6 +26,17 @@ unavailable (the message says why).
 
 (the defaults; about 30 wall s).  The loss comes a lease (2 wall s) after the cut, so at a higher
 ``--speed`` the windows in simulated time must grow with it.
+
+``--kind markov`` (issue 23): a distributed Markov team (regions, token-passing local moves with chain search,
+thesis 4.7) on a 4.9.1 instance (``random_stochastic_instance(--n, --seed)``); the links of ``--cut-robots``
+(default: the last two) go down together at ``--cut-at`` for ``--cut-for`` wall s, then up.  Checks: every
+visit each robot published reached the monitor (received == sent == rows in visits.csv), no move was applied
+on one side only (the team's last agreed chains partition V, and every adopted move's partition does), and
+the team objective the ring reached (the f of the chains agreed last).  ``--cut-robots none`` is the clean
+run the test compares it with (within 5 %).
+
+    sudo .venv/bin/python tools/netns_patrol.py --kind markov --robots 3 --speed 30 --duration 3600 \
+        --cut-at 600 --cut-for 30 --out out/netns_markov
 """
 
 from __future__ import annotations
@@ -214,6 +225,50 @@ def check(out: Path, inst, cut_robot: int, cut_at: float, restore_at: float) -> 
     return res
 
 
+def final_objective(s: dict, inst) -> tuple[float, dict]:
+    """The f of the chains the team agreed last (of the last plan: its own f when no move was adopted after it)."""
+    from persmon_msgs_json import Plan
+    from persmon_planner.plans import plan_to_chains
+    from persmon_planner.stochastic.api import MarkovPolicy, evaluate_markov
+
+    last = Plan.from_json(s["plans"][-1])
+    recs = [r for r in (s.get("distributed") or {}).get("objective", []) if r["time"] >= last.start_time]
+    if recs:
+        return float(recs[-1]["f"]), recs[-1]["partition"]
+    f = evaluate_markov(inst, [MarkovPolicy(v, P) for v, P in plan_to_chains(inst, last).values()])
+    return float(f["expected_reward"]), {str(r.robot): list(r.vertices) for r in last.robots}
+
+
+def check_markov(out: Path, inst, cut: list[int], cut_at: float) -> tuple[list[tuple[str, bool, str]], float]:
+    s = json.loads((out / "summary.json").read_text())
+    res = []
+    st = s["status"]
+    lost = sorted({e["robot"] for e in st if e["event"] == "robot_lost"})
+    if cut:
+        res.append(("the cut robots lost, and only they", lost == sorted(cut), f"lost {lost}"))
+        back = sorted({e["robot"] for e in st if e["event"] == "robot_back"})
+        res.append(("the cut robots back after the restore", back == sorted(cut), f"back {back}"))
+    else:
+        res.append(("no robot lost (clean run)", not lost, f"lost {lost}"))
+    live = s["liveness"]["robots"]
+    rows = _robots(out)
+    counts = {int(r): rows.count(int(r)) for r in live}
+    ok = all(x["received"] == x["sent"] == counts[int(r)] for r, x in live.items())
+    res.append(("every visit published reached the monitor", ok,
+                "; ".join(f"robot {r}: sent {x['sent']}, received {x['received']}, in visits.csv {counts[int(r)]}"
+                          for r, x in live.items())))
+    everyone = sorted(str(v) for v in inst.ids)
+    recs = (s.get("distributed") or {}).get("objective", [])
+    bad = [r["time"] for r in recs if sorted(str(v) for vs in r["partition"].values() for v in vs) != everyone]
+    f, part = final_objective(s, inst)
+    whole = sorted(str(v) for vs in part.values() for v in vs) == everyone
+    res.append(("no move applied on one side only", whole and not bad,
+                f"{len(recs)} adopted moves, every partition of V: {not bad} (not at t={bad[:3]}); last: {whole}"))
+    res.append(("the ring converged", bool((s.get("distributed") or {}).get("converged")),
+                f"f = {f:.4f}, plans {[p['plan_id'] for p in s['plans']]}"))
+    return res, f
+
+
 def _robots(out: Path) -> list[int]:
     import csv
 
@@ -238,6 +293,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="out/netns")
     ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
+    ap.add_argument("--kind", default="walks", choices=["walks", "markov"])
+    ap.add_argument("--cut-robots", default="", help="markov: robots whose links go down together (default: the "
+                                                     "last two; 'none': a clean run)")
+    ap.add_argument("--cut-for", type=float, default=30.0, help="markov: wall s the links stay down")
+    ap.add_argument("--n", type=int, default=20, help="markov: vertices of the 4.9.1 instance")
+    ap.add_argument("--seed", type=int, default=1, help="markov: seed of the instance")
     a = ap.parse_args(argv)
     why = unavailable()
     if why:
@@ -250,7 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     cut = a.robots - 1 if a.cut_robot is None else a.cut_robot
     out = Path(a.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    for f in ("summary.json", "visits.csv"):
+    if a.kind == "markov":
+        return main_markov(a, out)
+    for f in ("summary.json", "visits.csv", "planner_state.json"):  # a new run: no record or plan to resume
         (out / f).unlink(missing_ok=True)
     inst = load_instance(default_instance_path())
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,
@@ -291,6 +354,62 @@ def main(argv: list[str] | None = None) -> int:
     results = check(out, inst, cut, a.cut_at, a.restore_at)
     for name, ok, detail in results:
         print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}", flush=True)
+    return 0 if all(ok for _, ok, _ in results) else 1
+
+
+def main_markov(a, out: Path) -> int:
+    from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready
+    from persmon_planner.instance import save_instance
+    from persmon_planner.instance.generate import random_stochastic_instance
+    from persmon_planner.scenario import patrol_nodes
+
+    cut = ([] if a.cut_robots == "none" else [int(x) for x in a.cut_robots.split(",")] if a.cut_robots
+           else [a.robots - 2, a.robots - 1])
+    for f in ("summary.json", "visits.csv", "planner_state.json"):
+        (out / f).unlink(missing_ok=True)
+    inst = random_stochastic_instance(a.n, seed=a.seed)
+    path = out / "instance.json"
+    save_instance(inst, path)
+    specs = patrol_nodes(robots=a.robots, instance=str(path), kind="markov", algorithm="regions", speed=a.speed,
+                         stop_at=a.duration, output_dir=str(out), report_period=a.duration / 20, distributed=True,
+                         chain_search=True, monitor_params={"replan_window": a.replan_window}, viz=False)
+    net = Net(a.prefix, a.robots)
+    procs = []
+    signal.signal(signal.SIGTERM, _terminated)
+    try:
+        net.setup()
+        procs = start([s for s in specs if s.executable != "clock"], net, out)
+        if not wait_ready(out, specs, timeout=min(180.0, a.timeout)):
+            print(f"netns_patrol: nodes did not come up across the namespaces (see {out / 'logs'})", flush=True)
+            return 1
+        procs += start([s for s in specs if s.executable == "clock"], net, out)
+        clock = procs[-1][1]
+        t0, state, down_wall = time.monotonic(), "connected", 0.0
+        while clock.poll() is None and time.monotonic() - t0 < a.timeout:
+            t = _sim_time(out)
+            if cut and state == "connected" and t >= a.cut_at:
+                for k in cut:
+                    net.link(k, False)
+                state, down_wall = "cut", time.monotonic()
+                print(f"netns_patrol: t~{t:g}: links of robots {cut} down", flush=True)
+            elif state == "cut" and time.monotonic() - down_wall >= a.cut_for:
+                for k in cut:
+                    net.link(k, True)
+                state = "restored"
+                print(f"netns_patrol: t~{t:g}: links of robots {cut} up after {a.cut_for:g} wall s", flush=True)
+            time.sleep(0.2)
+        if clock.poll() is None:
+            print("netns_patrol: timed out", flush=True)
+            return 1
+        wait_caught_up(out, a.duration, timeout=30.0)
+    finally:
+        stop(procs)
+        net.cleanup()
+    results, f = check_markov(out, inst, cut, a.cut_at)
+    for name, ok, detail in results:
+        print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}", flush=True)
+    print(f"netns_patrol: team objective f = {f:.6f}", flush=True)
+    (out / "netns_markov.json").write_text(json.dumps({"cut": cut, "f": f, "checks": results}, indent=1) + "\n")
     return 0 if all(ok for _, ok, _ in results) else 1
 
 

@@ -21,7 +21,8 @@ EXE = Path(sys.executable).parent / "persmon"
 
 def make_plan(tmp_path: Path, kind: str, *extra: str) -> Path:
     out = tmp_path / f"{kind}.json"
-    p = subprocess.run([str(EXE), "plan", kind, *extra, "-o", str(out)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run([str(EXE), "plan", kind, str(default_instance_path()), *extra, "-o", str(out)],
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stdout + p.stderr
     return out
 

@@ -40,6 +40,9 @@ class VisitHistory:
     def answer(self, request: Status) -> list[Visits]:
         """The batches answering ``request`` (``data.since``: per robot id, only visits arriving later; absent:
         every visit kept).  Raises nothing on a request of another shape: it only narrows what is sent."""
+        asked = request.data.get("robots") if isinstance(request.data, dict) else None
+        if isinstance(asked, list) and self.robot not in asked:
+            return []  # asked of other robots
         since = request.data.get("since") if isinstance(request.data, dict) else None
         t0 = since.get(str(self.robot)) if isinstance(since, dict) else None
         t0 = float(t0) if isinstance(t0, (int, float)) and not isinstance(t0, bool) else -float("inf")

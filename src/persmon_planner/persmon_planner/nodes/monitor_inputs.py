@@ -49,20 +49,21 @@ class MonitorInputs:
         if live:  # the count of the robot's live stream (its progress reports how many it published there)
             self.live.visit(v.robot, v.arrive, v.depart)
 
-    def on_visits(self, msg: Visit | Visits, live: bool = True) -> None:
+    def on_visits(self, msg: Visit | Visits, live: bool = True) -> int:
         """A ``visit`` or a robot's ``visits`` batch: every vertex checked before any is recorded.  ``live``:
-        from ``/persmon/visits`` (counted for liveness), not a replay."""
+        from ``/persmon/visits`` (counted for liveness), not a replay.  Returns how many were new."""
         if isinstance(msg, Visit):
+            n = len(self.tracker) if self.taking_visits() else 0
             self.on_visit(msg, live)
-            return
+            return len(self.tracker) - n if self.taking_visits() else 0
         vs = msg.visits
         if not vs:
-            return
+            return 0
         if not self.taking_visits():
             if len(self.early) + len(vs) > 100_000:
                 raise MessageError("visits: more than 100000 visits before the instance; dropped")
             self.early.extend(vs if live else [])  # a replay before the record is open is asked for again
-            return
+            return 0
         idx = self.inst.idx
         try:
             pos = [idx(v.vertex) for v in vs]
@@ -75,6 +76,7 @@ class MonitorInputs:
             log(v.robot, ids[p], v.arrive, v.depart, v.plan_id)
         if live:
             self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
+        return len(new)
 
     def on_report(self, r: DetectionReport) -> None:
         """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""

@@ -101,6 +101,8 @@ class MonitorNode(MonitorInputs, Node):
         self.inst_doc: dict[str, Any] | None = None
         self.replay_pub = self.create_publisher(String, topics.REPLAY_REQUEST, stream_qos())
         self.replay_answered: set[int] = set()
+        self.replay_back: set[int] = set()  # robots asked again when back: new replayed visits count as received
+        self.recovered = 0
         self.replay_requests = 0
         self.replayed = 0
         self.last_replay_request = -math.inf
@@ -230,7 +232,12 @@ class MonitorNode(MonitorInputs, Node):
         self.replay_answered.add(msg.robot)
         self.replayed += len(msg.visits)
         if msg.visits:
-            self.on_visits(msg, live=False)
+            new = self.on_visits(msg, live=False)
+            if new and msg.robot in self.replay_back:
+                # visits it published into a cut link (DDS dropped them with the lost reader): now received
+                self.live.visit(msg.robot, max(v.arrive for v in msg.visits), max(v.depart for v in msg.visits),
+                                count=new)
+                self.recovered += new
 
     def request_replay(self) -> None:
         """Until every robot of the plan has answered: ask every ``replay_period`` wall s for recent visits."""
@@ -298,6 +305,12 @@ class MonitorNode(MonitorInputs, Node):
             self.recovery = ms.recovery_record(self.inst, plan)
 
     def emit(self, event: str, now: float, **data: Any) -> None:
+        if event == "robot_back" and isinstance(data.get("robot"), int):
+            # back after a cut link (or a restart): ask it again for its recent visits, since what it published
+            # while its readers were unmatched DDS dropped
+            self.replay_answered.discard(data["robot"])
+            self.replay_back.add(data["robot"])
+            self.last_replay_request = -math.inf
         now = self.last_emit = max(now, self.last_emit)  # reported times never run backwards
         self.status_log.append({"event": event, "time": now, **data})
         publish_json(self, self.status_pub, Status(event=event, time=now, data=data))
@@ -342,7 +355,7 @@ class MonitorNode(MonitorInputs, Node):
                 "input": guard(self).summary(), "domain": self.domain.summary(),
                 "record": {"resumed": self.resumed, "duplicates_dropped": self.dedup.duplicates,
                            "replay_requests": self.replay_requests, "replay_answered": sorted(self.replay_answered),
-                           "replayed_visits": self.replayed}}
+                           "replayed_visits": self.replayed, "recovered_after_back": self.recovered}}
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None) -> None:
         self.last_write = time.monotonic()
