@@ -32,7 +32,7 @@ def test_plans_that_do_not_fit_are_refused_naming_the_field(tmp_path):
     good = json.loads(make_plan(tmp_path, "latency", "--algorithm", "tsp-spacing").read_text())
     cases = {
         "robots[0].walk[1]: unknown vertex": lambda d: d["robots"][0]["walk"].__setitem__(1, "nowhere"),
-        "robots[1].robot: robot 0 appears twice": lambda d: d["robots"][1].__setitem__("robot", 0),
+        "robots[1].robot: duplicate robot id 0": lambda d: d["robots"][1].__setitem__("robot", 0),
         "robots[0].robot: the demo starts robots 0..": lambda d: d["robots"][0].__setitem__("robot", 7),
         "instance_name: the plan is for 'elsewhere'": lambda d: d.__setitem__("instance_name", "elsewhere"),
         "kind: ": lambda d: d.__setitem__("kind", "teleport"),
