@@ -98,8 +98,8 @@ def unavailable() -> str | None:
 class Net:
     """The bridge, namespaces and veth pairs (``setup``/``cleanup``)."""
 
-    def __init__(self, prefix: str, robots: int) -> None:
-        self.prefix, self.robots = prefix, robots
+    def __init__(self, prefix: str, robots: int, subnet: int = 231) -> None:
+        self.prefix, self.robots, self.subnet = prefix, robots, int(subnet)
         self.bridge = f"{prefix}br"
 
     def ns(self, k: int) -> str:
@@ -108,14 +108,13 @@ class Net:
     def veth(self, k: int) -> str:
         return f"{self.prefix}v{k}"
 
-    @staticmethod
-    def addr(k: int | None) -> str:
-        return "10.231.0.1" if k is None else f"10.231.0.{10 + k}"
+    def addr(self, k: int | None) -> str:
+        return f"10.{self.subnet}.0.1" if k is None else f"10.{self.subnet}.0.{10 + k}"
 
     def setup(self) -> None:
         self.cleanup()
         sh("ip", "link", "add", self.bridge, "type", "bridge")
-        sh("ip", "addr", "add", "10.231.0.1/24", "dev", self.bridge)
+        sh("ip", "addr", "add", f"{self.addr(None)}/24", "dev", self.bridge)
         sh("ip", "link", "set", self.bridge, "up")
         for k in range(self.robots):
             ns, v = self.ns(k), self.veth(k)
@@ -294,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
     ap.add_argument("--kind", default="walks", choices=["walks", "markov"])
+    ap.add_argument("--subnet", type=int, default=231, help="addresses 10.<subnet>.0.x (another run on the host "
+                                                            "needs another subnet)")
     ap.add_argument("--cut-robots", default="", help="markov: robots whose links go down together (default: the "
                                                      "last two; 'none': a clean run)")
     ap.add_argument("--cut-for", type=float, default=30.0, help="markov: wall s the links stay down")
@@ -319,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,
                          output_dir=str(out), report_period=10.0,
                          monitor_params={"replan_window": a.replan_window}, viz=False)
-    net = Net(a.prefix, a.robots)
+    net = Net(a.prefix, a.robots, a.subnet)
     procs = []
     signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
     try:
@@ -373,7 +374,7 @@ def main_markov(a, out: Path) -> int:
     specs = patrol_nodes(robots=a.robots, instance=str(path), kind="markov", algorithm="regions", speed=a.speed,
                          stop_at=a.duration, output_dir=str(out), report_period=a.duration / 20, distributed=True,
                          chain_search=True, monitor_params={"replan_window": a.replan_window}, viz=False)
-    net = Net(a.prefix, a.robots)
+    net = Net(a.prefix, a.robots, a.subnet)
     procs = []
     signal.signal(signal.SIGTERM, _terminated)
     try:
