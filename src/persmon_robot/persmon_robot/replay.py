@@ -37,16 +37,21 @@ class VisitHistory:
             while self.visits and self.visits[0].arrive < horizon:
                 self.visits.popleft()
 
-    def answer(self, request: Status) -> list[Visits]:
+    def answer(self, request: Status, unpublished: int = 0) -> list[Visits]:
         """The batches answering ``request`` (``data.since``: per robot id, only visits arriving later; absent:
-        every visit kept).  Raises nothing on a request of another shape: it only narrows what is sent."""
+        every visit kept), without the last ``unpublished`` visits (still in the robot's outbox: they go out on
+        ``/persmon/visits`` first, so a replay never holds a visit the live stream did not).  Raises nothing on a
+        request of another shape: it only narrows what is sent."""
         asked = request.data.get("robots") if isinstance(request.data, dict) else None
         if isinstance(asked, list) and self.robot not in asked:
             return []  # asked of other robots
         since = request.data.get("since") if isinstance(request.data, dict) else None
         t0 = since.get(str(self.robot)) if isinstance(since, dict) else None
         t0 = float(t0) if isinstance(t0, (int, float)) and not isinstance(t0, bool) else -float("inf")
-        vs = [v for v in self.visits if v.arrive > t0]
+        kept = list(self.visits)
+        if unpublished > 0:
+            kept = kept[:max(0, len(kept) - unpublished)]
+        vs = [v for v in kept if v.arrive > t0]
         self.answered += 1
         if not vs:
             return [Visits(robot=self.robot, visits=[])]

@@ -109,6 +109,7 @@ class RobotNode(Node):
         self.visit_readers = max(1, int(self.declare_parameter("visit_readers", 1).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0
+        self.last_queued: tuple | None = None  # (vertex, arrive, depart) of the last visit queued
         self.history = VisitHistory(self.robot_id, float(self.declare_parameter("replay_keep", 10_000.0).value))
         self.replay_pub = self.create_publisher(String, topics.VISITS_REPLAY, stream_qos())
         subscribe_json(self, Status, topics.REPLAY_REQUEST, self.on_replay_request, stream_qos())
@@ -170,7 +171,7 @@ class RobotNode(Node):
 
         if req.event != "replay" or self.silent():
             return
-        for batch in self.history.answer(req):
+        for batch in self.history.answer(req, unpublished=sum(e[2] for e in self.outbox)):
             try:
                 publish_json(self, self.replay_pub, batch)
             except RCLError:  # a full queue: the monitor asks again
@@ -356,6 +357,12 @@ class RobotNode(Node):
     def queue_visits(self, new: list[Visit]) -> None:
         """Into the outbox: one ``visit`` message each, or with ``visit_batch`` > 1 up to that many in one
         ``visits`` message (a single one stays a ``visit``)."""
+        # at a plan switch the robot's arrival could come out of both the old and the new segment (same vertex,
+        # arrival and departure, two plan ids): one visit, reported once
+        new = [v for k, v in enumerate(new) if (v.vertex, v.arrive, v.depart) != (
+            (new[k - 1].vertex, new[k - 1].arrive, new[k - 1].depart) if k else self.last_queued)]
+        if new:
+            self.last_queued = (new[-1].vertex, new[-1].arrive, new[-1].depart)
         b = self.visit_batch
         for i in range(0, len(new), b):
             chunk = new[i:i + b]
