@@ -137,3 +137,21 @@ def test_lockstep_clock_goes_on_when_a_participant_is_lost_after_the_start(ros):
             ros.executor.spin_once(timeout_sec=0.005)
     assert node.done and latest[0] == 1000.0 and "b" not in pubs
     assert node.reporters["/persmon/progress/b"].alive is False
+
+
+def test_clock_ignores_use_sim_time_with_one_warning(ros):
+    """``use_sim_time:=true`` (an easy slip: every other node takes it) would make the clock wait for its own
+    /clock forever; it is switched off with one warning, and time runs to ``stop_at``."""
+    got: list[float] = []
+    ros.driver.create_subscription(Clock, "/clock", lambda m: got.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    node = ros.add(ClockNode(context=ros.context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("speed", value=200.0), Parameter("rate", value=100.0),
+        Parameter("stop_at", value=20.0)]))
+    assert node.get_parameter("use_sim_time").value is False
+    t0 = time.monotonic()
+    with pytest.raises(SystemExit):
+        while time.monotonic() - t0 < 60:
+            ros.executor.spin_once(timeout_sec=0.01)
+    assert node.done
+    ros.spin_until(lambda: got and got[-1] == 20.0, timeout=10)
+    assert got and got[-1] == 20.0

@@ -11,6 +11,8 @@ TOKEN = "/persmon/token"
 TEAM = "/persmon/team"  # team: reactive strategies' messages between robots (visits, intentions, bids)
 STATUS = "/persmon/status"
 PARAMS = "/persmon/params"
+REPLAY_REQUEST = "/persmon/replay_request"  # status ``replay``: a (re)started monitor asks the robots for recent visits
+VISITS_REPLAY = "/persmon/visits_replay"  # the robots' answers (``visits`` batches), read by the monitor only
 CLOCK = "/clock"
 # one topic per reporter (DDS liveliness is per writer): robot_<id> and monitor publish the
 # simulated time they have processed (``status`` ``progress``)

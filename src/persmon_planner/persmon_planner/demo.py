@@ -34,6 +34,10 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--instance", default="", help="instance file (default: the shipped one)")
     p.add_argument("--kind", default="walks", choices=["walks", "markov", "reactive"],
                    help="latency walks, Markov chains, or a reactive strategy (inferred from --algorithm)")
+    p.add_argument("--plan", default="", metavar="FILE",
+                   help="run this plan (JSON of 'persmon plan': walks, Markov chains or reactive) on the instance "
+                        "instead of planning; refused, naming the field, if its vertices or robots do not fit the "
+                        "instance")
     p.add_argument("--algorithm", default="",
                    help="planner (walks: default orienteering-greedy; markov: default regions) or one of the field's "
                         "reactive strategies (random, cr, hcr, hpcc, cgg, msp, gbs, sebs, cbls, dtag, dtap, ahpa; "
@@ -93,7 +97,14 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="kill robot K's process mid-run (SIGKILL) to show loss detection and re-planning")
     p.add_argument("--team-key", default="", metavar="FILE",
                    help="sign and verify every message with this team key (HMAC-SHA256; make one with "
-                        "'python -m persmon_msgs_json.auth FILE')")
+                        "'python -m persmon_msgs_json.auth FILE'; default: a fresh random key for the run, "
+                        "<out>/team.key, mode 0600)")
+    p.add_argument("--no-auth", action="store_true",
+                   help="no team key: the nodes accept unsigned messages (anyone on the ROS domain can forge "
+                        "visits, plans and commands)")
+    p.add_argument("--respawn", action="store_true",
+                   help="start a node that dies again (not the clock), and report each restart; the monitor resumes "
+                        "its record, the planner its plan in force, a robot its schedule (docs/reliability.md)")
     p.add_argument("--robots-per-process", type=int, default=None, metavar="K",
                    help="host K robot nodes in each persmon-fleet process (one executor; each robot still its own "
                         "node, namespace, parameters and liveliness); default: one process per robot while the "
@@ -208,7 +219,8 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     from .plotting import save_partition_figure
     from .stochastic.api import MarkovPolicy, evaluate_markov
 
-    robots = args.robots or 3
+    plan_file = getattr(args, "plan_file", None)
+    robots = len(plan_file.robots) if plan_file is not None else (args.robots or 3)
     algorithm = args.algorithm or "regions"
     duration = args.duration or 4000.0
     att = attrition_params(args, robots, duration)
@@ -224,6 +236,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                                        "change_duration_factor": float(args.change_duration)},
                          robot_params={k: {**comm_params(args), **att.get(k, {})} for k in range(robots)},
                          monitor_params={"interference_distance": float(args.interference_distance)},
+                         planner_params=None if plan_file is None else {"plan_file": str(Path(args.plan).resolve())},
                          team_key_file=_key_path(args))
     specs = in_fleets(args, specs, robots)
     print(f"persmon demo: {inst.name} ({inst.n} vertices), markov/{algorithm}, {robots} robots"
@@ -271,13 +284,25 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
 
 
 def _key_path(args: argparse.Namespace) -> str:
-    """``--team-key`` as an absolute path (checked here, so a bad file fails before any node starts)."""
-    if not args.team_key:
-        return ""
-    from persmon_msgs_json.auth import load_key
+    """The run's team key file, absolute: ``--team-key`` (checked here, so a bad file fails before any node
+    starts), '' with ``--no-auth``, else a fresh random key in ``<out>/team.key`` (mode 0600), so a demo is
+    authenticated by default (issue 23: a flood of unsigned visits and commands for real robot ids got robots
+    declared lost and the team re-planned)."""
+    from persmon_msgs_json.auth import load_key, write_key
 
-    load_key(args.team_key)  # ValueError naming the file
-    return str(Path(args.team_key).resolve())
+    if getattr(args, "no_auth", False):
+        if args.team_key:
+            raise ValueError("--no-auth and --team-key: choose one")
+        return ""
+    if args.team_key:
+        load_key(args.team_key)  # ValueError naming the file
+        return str(Path(args.team_key).resolve())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out.resolve() / "team.key"
+    path.unlink(missing_ok=True)  # a key of an earlier run (and its mode) is not reused
+    write_key(path)
+    return str(path)
 
 
 def print_input(summary: dict) -> None:
@@ -382,6 +407,12 @@ def run_demo(args: argparse.Namespace) -> int:
     inst_path = args.instance or str(default_instance_path())
     inst = load_instance(inst_path)
     inst.require_connected()
+    args.plan_file = None
+    if getattr(args, "plan", ""):
+        from .plan_file import load_plan_file
+
+        args.plan_file = load_plan_file(args.plan, inst, robots=args.robots)  # ValueError naming the field
+        args.kind = args.plan_file.kind
     if args.kind == "markov":
         return run_markov_demo(args, inst, inst_path)
     from .strategies import REACTIVE_ALGORITHMS
@@ -420,6 +451,12 @@ def run_demo(args: argparse.Namespace) -> int:
                           "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
         print(f"persmon demo: --risk {args.risk:g}: lengths inflated by {rp.inflation:g} for the plan, "
               f"{robots} robots ({rp.robots_nominal} for exact travel)", flush=True)
+    elif args.plan_file is not None:
+        from .plans import plan_to_walks as _walks
+
+        pre_walks, robots = list(_walks(inst, args.plan_file).values()), len(args.plan_file.robots)
+        planner_params = {"plan_file": str(Path(args.plan).resolve())}
+        print(f"persmon demo: running the plan in {args.plan} ({robots} robots)", flush=True)
     else:
         pre = plan_latency(inst, args.algorithm, robots=args.robots or None)
         pre_walks, robots = pre.walks, pre.robots

@@ -31,44 +31,59 @@ class MonitorInputs:
     predicted: dict[str, Any]
     attack_results: list[dict[str, Any]]
     field: Any
+    record_open: bool
+    dedup: Any
+    files: Any
 
-    def on_visit(self, v: Visit) -> None:
+    def taking_visits(self) -> bool:
+        """Visits are recorded once the instance, a plan and the record (resumed or new) are in hand."""
+        return self.inst is not None and self.tracker is not None and self.record_open
+
+    def on_visit(self, v: Visit, live: bool = True) -> None:
         check_visits(self, [v], None, plan_robots(self))  # times within the horizon, a robot of the plan
-        if self.inst is None or self.tracker is None:
+        if not self.taking_visits():
             if len(self.early) >= 100_000:
                 raise MessageError("visit: more than 100000 visits before the instance; dropped")
             self.early.append(v)
             return
         pos = self.inst.idx(v.vertex)  # raises (-> logged and dropped) on an unknown vertex
-        self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
-        self.field.add(pos, v.arrive, v.depart, v.robot)
-        self.live.visit(v.robot, v.arrive, v.depart)
+        if not self.dedup.seen(v.robot, pos, v.arrive, v.depart):  # else replayed, or in the resumed record
+            self.tracker.add(pos, v.arrive, v.depart, v.robot, v.plan_id)
+            self.field.add(pos, v.arrive, v.depart, v.robot)
+            self.files.add(v.robot, self.inst.ids[pos], v.arrive, v.depart, v.plan_id)
+        if live:  # the count of the robot's live stream (its progress reports how many it published there)
+            self.live.visit(v.robot, v.arrive, v.depart)
 
-    def on_visits(self, msg: Visit | Visits) -> None:
-        """A ``visit`` or a robot's ``visits`` batch: every vertex checked before any is recorded."""
+    def on_visits(self, msg: Visit | Visits, live: bool = True) -> int:
+        """A ``visit`` or a robot's ``visits`` batch: every vertex checked before any is recorded.  ``live``:
+        from ``/persmon/visits`` (counted for liveness), not a replay.  Returns how many were new."""
         if isinstance(msg, Visit):
-            self.on_visit(msg)
-            return
+            n = len(self.tracker) if self.taking_visits() else 0
+            self.on_visit(msg, live)
+            return len(self.tracker) - n if self.taking_visits() else 0
         vs = msg.visits
         if not vs:
-            return
+            return 0
         check_visits(self, visit_list(msg), None, plan_robots(self))  # every entry before any is recorded
-        if self.inst is None or self.tracker is None:
+        if not self.taking_visits():
             if len(self.early) + len(vs) > 100_000:
                 raise MessageError("visits: more than 100000 visits before the instance; dropped")
-            self.early.extend(vs)
-            return
+            self.early.extend(vs if live else [])  # a replay before the record is open is asked for again
+            return 0
         idx = self.inst.idx
         try:
             pos = [idx(v.vertex) for v in vs]
         except InstanceError as exc:
             raise MessageError(f"visits: {exc}") from None
-        add = self.tracker.add
-        fadd = self.field.add
-        for p, v in zip(pos, vs):
+        add, seen, log, ids, fadd = self.tracker.add, self.dedup.seen, self.files.add, self.inst.ids, self.field.add
+        new = [(p, v) for p, v in zip(pos, vs) if not seen(v.robot, p, v.arrive, v.depart)]
+        for p, v in new:
             add(p, v.arrive, v.depart, v.robot, v.plan_id)
             fadd(p, v.arrive, v.depart, v.robot)
-        self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
+            log(v.robot, ids[p], v.arrive, v.depart, v.plan_id)
+        if live:
+            self.live.visit(msg.robot, max(v.arrive for v in vs), max(v.depart for v in vs), count=len(vs))
+        return len(new)
 
     def on_report(self, r: DetectionReport) -> None:
         """A robot's sensor saw ``r.events`` at ``r.vertex``: each event counted once."""

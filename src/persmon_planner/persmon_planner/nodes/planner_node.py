@@ -28,8 +28,11 @@ class PlannerNode(DescribedNode):
     and ``seed`` (markov), ``graph_latency`` (r(v) for .graph maps); walks for noisy travel: ``risk`` (> 0:
     the first plan keeps every vertex's violation probability under it, latency.robustness, and re-plans
     after a loss keep the model, see :meth:`replan_robust`) with ``speed_cv``, ``stop_rate``,
-    ``stop_mean``, ``risk_runs``; ``plan_file``: publish this walk plan (JSON
-    of ``persmon plan``) as the first plan instead of planning.
+    ``stop_mean``, ``risk_runs``; ``plan_file``: publish this plan (JSON
+    of ``persmon plan``: walks, Markov chains or reactive) as the first plan instead of planning; ``state_file``
+    ('' = none): every plan published is saved there (atomically), and a planner that starts and finds a plan of
+    its instance there publishes that plan in force again (same id and start) instead of a new plan from t = 0
+    (a restart, docs/reliability.md).
     Reactive plans (``kind`` ``reactive``, inferred from an ``algorithm`` that names one of the field's strategies,
     persmon_planner.strategies): ``robots`` robots (0: 1) at start vertices spread by ``spread_starts`` (``seed``),
     ``params`` (a JSON object: the strategy's parameters); a loss re-plans nothing (the robots go on with the
@@ -57,6 +60,7 @@ class PlannerNode(DescribedNode):
         self.plan_file = str(self.declare_parameter("plan_file", "").value)  # publish this walk plan first
         self.params_json = str(self.declare_parameter("params", "{}").value)  # reactive: the strategy's parameters
         self.kind = self.reactive_kind(self.kind, self.algorithm)
+        self.state_file = str(self.declare_parameter("state_file", "").value)
         self.inst_pub = self.create_publisher(String, topics.INSTANCE, latched_qos())
         self.plan_pub = self.create_publisher(String, topics.PLAN, latched_qos())
         self.status_sub = subscribe_json(self, Status, topics.STATUS, self.on_status, stream_qos())
@@ -122,13 +126,19 @@ class PlannerNode(DescribedNode):
             self.inst = None
             return
         publish_json(self, self.inst_pub, InstanceMsg(document=instance_to_dict(self.inst)))
+        resumed = self.resume_state()
+        if resumed is not None:
+            self.plan_id = resumed.plan_id
+            self.publish_plan(resumed)
+            return
         if self.plan_file:
-            from ..plans import plan_to_walks
+            from ..plans import plan_to_chains, plan_to_walks
 
             try:
                 with open(self.plan_file) as fh:
                     plan = Plan.from_json(fh.read())
-                plan_to_walks(self.inst, plan)  # every id checked against the instance
+                (plan_to_chains if plan.kind == "markov" else plan_to_walks)(self.inst, plan)  # every id checked
+                self.kind = plan.kind  # re-plans after a loss make plans of the same kind
             except (OSError, MessageError, InstanceError, ValueError) as exc:
                 self.get_logger().error(f"plan_file {self.plan_file!r}: {exc}; publishing nothing")
                 return
@@ -187,11 +197,43 @@ class PlannerNode(DescribedNode):
             return None
         return plan
 
+    def resume_state(self) -> Plan | None:
+        """The plan in force saved in ``state_file`` by a previous run of this planner, if it fits the instance."""
+        import json
+        from pathlib import Path
+
+        from ..plans import plan_to_chains, plan_to_walks
+
+        if not self.state_file or not Path(self.state_file).is_file():
+            return None
+        try:
+            doc = json.loads(Path(self.state_file).read_text())
+            if doc.get("instance") != self.inst.name:
+                raise ValueError(f"instance: {str(doc.get('instance'))[:40]!r}, this planner's is {self.inst.name!r}")
+            plan = Plan.from_doc(doc.get("plan"))
+            (plan_to_walks if plan.kind == "walks" else plan_to_chains)(self.inst, plan)  # ids checked
+        except (OSError, ValueError, MessageError, InstanceError, AttributeError) as exc:
+            self.get_logger().warning(f"state_file {self.state_file!r}: {exc}; planning afresh")
+            return None
+        self.get_logger().info(f"resuming plan {plan.plan_id} (start {plan.start_time:g}) from {self.state_file}")
+        return plan
+
+    def save_state(self, plan: Plan) -> None:
+        if not self.state_file:
+            return
+        from ..visit_log import write_json_atomic
+
+        try:
+            write_json_atomic(self.state_file, {"instance": self.inst.name, "plan": plan.to_dict()})
+        except OSError as exc:
+            self.get_logger().error(f"state_file {self.state_file!r}: {exc}")
+
     def publish_plan(self, plan: Plan | None) -> None:
         if plan is None:
             return
         self.plan = plan
         self.agreed = {}
+        self.save_state(plan)
         publish_json(self, self.plan_pub, plan)
         self.get_logger().info(f"published plan {plan.plan_id} ({plan.kind}, {len(plan.robots)} robots, "
                                f"start {plan.start_time:g})")
