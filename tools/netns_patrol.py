@@ -26,6 +26,19 @@ unavailable (the message says why).
 
 (the defaults; about 30 wall s).  The loss comes a lease (2 wall s) after the cut, so at a higher
 ``--speed`` the windows in simulated time must grow with it.
+
+``--scenario partition``: a distributed Markov team (``distributed:=true``, token passing, thesis 4.7,
+Algorithm 6) of ``--robots`` (default 4); once the token circulates (sim t >= ``--cut-at`` and a move
+adopted, none converged) the links of the ``--cut-robots`` (default the last two) go down *at once* for
+``--cut-wall`` *wall* s (default 30: DDS's leases are wall time), then come back.  Each robot writes its
+agent's team view after every change (robot parameter ``agent_log``).  Checks: every visit each robot
+published reached the monitor (received == sent); both sides of every adopted move hold the same chains
+(per generation, robot and version, every robot's log names one chain; a move k committed is applied by
+r in the same generation); the ring converged after the restore (every robot, the last generation) on
+identical views that partition V; and its team objective f is within ``--tolerance`` (5 %) of a clean
+run's with the same seeds (``--clean``, run first without the cut; it stops at convergence).
+
+    sudo .venv/bin/python tools/netns_patrol.py --scenario partition --clean --out out/netns-partition
 """
 
 from __future__ import annotations
@@ -221,28 +234,244 @@ def _robots(out: Path) -> list[int]:
         return [int(r["robot"]) for r in csv.DictReader(fh)]
 
 
+# ---------------------------------------------------------------------------------------------- partition
+def read_agent_logs(out: Path) -> dict[int, list[dict]]:
+    """Every robot's ``agent_log`` lines (robot parameter), by robot id."""
+    logs: dict[int, list[dict]] = {}
+    for f in sorted(out.glob("agent_r*.jsonl")):
+        rows = []
+        for line in f.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except ValueError:
+                pass  # a line cut short by the stop
+        if rows:
+            logs[int(rows[0]["robot"])] = rows
+    return logs
+
+
+def ring_state(out: Path) -> dict:
+    """Progress of the ring from the robots' logs: moves adopted, newest generation, who converged in it."""
+    logs = read_agent_logs(out)
+    gen = max((r["gen"] for rows in logs.values() for r in rows), default=0)
+    moves = sum(len(r["moves"]) for rows in logs.values() for r in rows)
+    last = {k: rows[-1] for k, rows in logs.items()}
+    return {"logs": logs, "gen": gen, "moves": moves, "t": max((r["t"] for r in last.values()), default=0.0),
+            "converged": sorted(k for k, r in last.items() if r["converged"] and r["gen"] == gen)}
+
+
+def check_ring(inst, logs: dict[int, list[dict]], robots: list[int], restore_t: float | None
+               ) -> tuple[list[tuple[str, bool, str]], float | None]:
+    """The chains both sides of every adopted move hold, and the converged end state (see the module doc)."""
+    from persmon_planner.stochastic.api import MarkovPolicy, evaluate_markov
+
+    res = []
+    # one chain per (generation, robot, version) in every robot's log
+    named: dict[tuple[int, int, int], tuple[list, np.ndarray, int]] = {}
+    clash = []
+    for me, rows in logs.items():
+        for row in rows:
+            for rid, e in row["team"].items():
+                key = (row["gen"], int(rid), int(e["v"]))
+                m = np.asarray(e["matrix"], dtype=float)
+                if key not in named:
+                    named[key] = (list(e["vertices"]), m, me)
+                else:
+                    vs, m0, who = named[key]
+                    if vs != list(e["vertices"]) or m0.shape != m.shape or not np.allclose(m0, m, atol=1e-12):
+                        clash.append(f"gen {key[0]} robot {key[1]} v{key[2]}: robot {who} and robot {me} differ")
+    res.append(("every (generation, robot, version) names one chain in every robot's log", not clash,
+                f"{len(named)} distinct entries compared" + (f"; {clash[:3]}" if clash else "")))
+    # each move k committed, r applied (same pid, hence generation); r's record only after k's
+    moves: dict[str, dict[str, dict]] = {}
+    for me, rows in logs.items():
+        for row in rows:
+            for mv in row["moves"]:
+                moves.setdefault(str(mv["pid"]), {})[mv["role"]] = {**mv, "holder": me, "gen": row["gen"]}
+    one_sided = [pid for pid, sides in moves.items() if set(sides) != {"r", "k"}]
+    res.append(("no move applied on one side only", bool(moves) and not one_sided,
+                f"{len(moves)} adopted moves, both sides: {len(moves) - len(one_sided)}"
+                + (f"; one side only: {[(p, sorted(moves[p])) for p in one_sided[:5]]}" if one_sided else "")))
+    # the end: every robot in the last generation, converged after the restore, on one view partitioning V
+    gen = max(row["gen"] for rows in logs.values() for row in rows)
+    last = {k: rows[-1] for k, rows in logs.items()}
+    views = {k: {rid: (e["v"], e["vertices"]) for rid, e in r["team"].items()} for k, r in last.items()}
+    conv = [k for k, r in last.items() if r["gen"] == gen and r["converged"] and
+            (restore_t is None or r["t"] >= restore_t)]
+    same = len({json.dumps(v, sort_keys=True) for v in views.values()}) == 1
+    team = last[robots[0]]["team"]
+    covered = sorted(v for e in team.values() for v in e["vertices"])
+    ok = sorted(conv) == sorted(robots) and sorted(logs) == sorted(robots) and same and covered == list(range(inst.n))
+    res.append(("the ring converged " + ("after the restore" if restore_t is not None else "") +
+                " on one view that partitions V", ok,
+                f"generation {gen}; converged: {sorted(conv)} of {sorted(robots)} at t = "
+                f"{[round(last[k]['t'], 1) for k in sorted(last)]}; views identical: {same}; "
+                f"vertices covered {len(covered)} of {inst.n}"))
+    f = None
+    if ok:
+        pols = [MarkovPolicy(list(team[str(r)]["vertices"]), np.asarray(team[str(r)]["matrix"])) for r in
+                sorted(int(x) for x in team)]
+        f = float(evaluate_markov(inst, pols)["expected_reward"])
+    return res, f
+
+
+def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int, dict]:
+    """One distributed Markov run; ``clean``: no cut, and it stops once the ring has converged."""
+    from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready
+    from persmon_planner.scenario import patrol_nodes
+
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ["summary.json", "visits.csv", *[x.name for x in out.glob("agent_r*.jsonl")]]:
+        (out / f).unlink(missing_ok=True)
+    rp = {k: {"agent_log": str(out / f"agent_r{k}.jsonl")} for k in range(a.robots)}
+    specs = patrol_nodes(robots=a.robots, kind="markov", algorithm="regions", speed=a.speed, stop_at=a.duration,
+                         seed=a.seed, output_dir=str(out), report_period=10.0, distributed=True,
+                         chain_search=a.chain_search, robot_params=rp, viz=False)
+    net = Net(a.prefix, a.robots)
+    procs: list = []
+    info: dict = {"cut_t": None, "restore_t": None, "converged_t": None}
+    try:
+        net.setup()
+        procs = start([s for s in specs if s.executable != "clock"], net, out)
+        if not wait_ready(out, specs, timeout=min(180.0, a.timeout)):
+            print(f"netns_patrol: nodes did not come up across the namespaces (see {out / 'logs'})", flush=True)
+            return 1, info
+        procs += start([s for s in specs if s.executable == "clock"], net, out)
+        clock = procs[-1][1]
+        t0, state, cut_wall = time.monotonic(), "connected", 0.0
+        while clock.poll() is None and time.monotonic() - t0 < a.timeout:
+            t = _sim_time(out)
+            rs = ring_state(out)
+            if clean and state == "connected" and len(rs["converged"]) == a.robots and rs["moves"] > 0:
+                info["converged_t"] = rs["t"]
+                print(f"netns_patrol: clean run: t~{t:g}: the ring converged ({rs['moves']} move records)",
+                      flush=True)
+                time.sleep(1.0)  # the last log lines
+                return 0, info
+            if not clean and state == "connected" and t >= a.cut_at and rs["moves"] > 0:
+                if rs["converged"]:
+                    print(f"netns_patrol: the ring converged before the cut (t~{t:g}); lower --cut-at", flush=True)
+                    return 1, info
+                for k in cut:
+                    net.link(k, False)
+                state, cut_wall, info["cut_t"] = "cut", time.monotonic(), t
+                print(f"netns_patrol: t~{t:g}: links of robots {cut} down (token circulating: "
+                      f"{rs['moves']} move records, generation {rs['gen']})", flush=True)
+            elif state == "cut" and time.monotonic() - cut_wall >= a.cut_wall:
+                for k in cut:
+                    net.link(k, True)
+                state, info["restore_t"] = "restored", t
+                print(f"netns_patrol: t~{t:g}: links of robots {cut} up after {a.cut_wall:g} wall s", flush=True)
+            time.sleep(0.2)
+        if clock.poll() is None:
+            print("netns_patrol: timed out", flush=True)
+            return 1, info
+        if state != "restored":
+            print(f"netns_patrol: the run ended before the restore (state {state}); raise --duration", flush=True)
+            return 1, info
+        wait_caught_up(out, a.duration, timeout=30.0)
+        time.sleep(0.5)
+    finally:
+        stop(procs)
+        net.cleanup()
+    return 0, info
+
+
+def visits_reached(out: Path) -> tuple[str, bool, str]:
+    s = json.loads((out / "summary.json").read_text())
+    live = s["liveness"]["robots"]
+    rows = np.array(_robots(out))
+    counts = {int(r): int(np.sum(rows == int(r))) for r in live}
+    ok = bool(live) and all(x["received"] == x["sent"] == counts[int(r)] for r, x in live.items())
+    return ("every visit published reached the monitor", ok,
+            "; ".join(f"robot {r}: sent {x['sent']}, received {x['received']}, in visits.csv {counts[int(r)]}"
+                      for r, x in live.items()))
+
+
+def partition_main(a) -> int:
+    from persmon_planner.instance import load_instance
+    from persmon_planner.scenario import default_instance_path
+
+    inst = load_instance(default_instance_path())
+    cut = [int(x) for x in a.cut_robots.split(",")] if a.cut_robots else [a.robots - 2, a.robots - 1]
+    if len(cut) != 2 or not all(0 <= k < a.robots for k in cut) or len(set(cut)) != 2:
+        raise SystemExit(f"--cut-robots: expected two distinct robot ids below --robots {a.robots}, got {cut}")
+    out = Path(a.out).resolve()
+    robots = list(range(a.robots))
+    results: list[tuple[str, bool, str]] = []
+    f_clean = None
+    if a.clean:
+        code, info = run_partition(a, inst, out / "clean", cut, clean=True)
+        if code:
+            return code
+        res, f_clean = check_ring(inst, read_agent_logs(out / "clean"), robots, None)
+        results += [("clean run: " + n, ok, d) for n, ok, d in res if "converged" in n]
+        print(f"netns_patrol: clean run: f = {f_clean} (converged at t~{info['converged_t']})", flush=True)
+    code, info = run_partition(a, inst, out / "partition", cut, clean=False)
+    if code:
+        return code
+    s = json.loads((out / "partition" / "summary.json").read_text())
+    st = s["status"]
+    ev = [(e["event"], e.get("robot"), round(e["time"], 1)) for e in st if e["event"] in ("robot_lost", "robot_back")]
+    plans = [(p["plan_id"], [r["robot"] for r in p["robots"]], round(p["start_time"], 1)) for p in s["plans"]]
+    print(f"netns_patrol: cut at t~{info['cut_t']:g}, restored at t~{info['restore_t']:g}; {ev}; plans {plans}",
+          flush=True)
+    results.append(visits_reached(out / "partition"))
+    res, f = check_ring(inst, read_agent_logs(out / "partition"), robots, info["restore_t"])
+    results += res
+    if a.clean:
+        ok = f is not None and f_clean is not None and abs(f - f_clean) <= a.tolerance * abs(f_clean)
+        results.append((f"team objective within {a.tolerance:.0%} of the clean run's", ok,
+                        f"after the partition f = {f}, clean run f = {f_clean}"
+                        + (f" ({(f - f_clean) / f_clean:+.2%})" if f is not None and f_clean else "")))
+    summary = {"speed": a.speed, "robots": a.robots, "cut_robots": cut, "cut_wall": a.cut_wall, **info,
+               "f": f, "f_clean": f_clean, "events": ev, "plans": plans,
+               "checks": [{"name": n, "ok": ok, "detail": d} for n, ok, d in results]}
+    (out / "partition_result.json").write_text(json.dumps(summary, indent=1))
+    for name, ok, detail in results:
+        print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}", flush=True)
+    return 0 if all(ok for _, ok, _ in results) else 1
+
+
 def _terminated(signum, frame) -> None:
     raise SystemExit(f"netns_patrol: {signal.Signals(signum).name}; stopping")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", type=int, default=3)
+    ap.add_argument("--scenario", choices=["cut", "partition"], default="cut",
+                    help="cut: one robot of a walk plan; partition: two robots of a distributed Markov team")
+    ap.add_argument("--robots", type=int, default=None, help="default 3 (cut), 4 (partition)")
     ap.add_argument("--algorithm", default="tsp-spacing")
-    ap.add_argument("--speed", type=float, default=100.0)
-    ap.add_argument("--duration", type=float, default=2200.0)
+    ap.add_argument("--speed", type=float, default=None, help="default 100 (cut), 10 (partition)")
+    ap.add_argument("--duration", type=float, default=None, help="sim s; default 2200 (cut), 1000 (partition)")
     ap.add_argument("--cut-robot", type=int, default=None, help="default: the last robot")
-    ap.add_argument("--cut-at", type=float, default=200.0)
+    ap.add_argument("--cut-at", type=float, default=None, help="sim s; default 200 (cut), 20 (partition)")
     ap.add_argument("--restore-at", type=float, default=1200.0)
     ap.add_argument("--prefix", default=f"pm{os.getpid() % 1000}", help="names of the links and namespaces")
     ap.add_argument("--out", default="out/netns")
     ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
+    g = ap.add_argument_group("partition")
+    g.add_argument("--cut-robots", default="", help="two robot ids, e.g. 2,3 (default: the last two)")
+    g.add_argument("--cut-wall", type=float, default=30.0, help="wall s the two links stay down")
+    g.add_argument("--seed", type=int, default=0, help="the plan's and the robots' seeds")
+    g.add_argument("--chain-search", action="store_true", help="robots also run Algorithm 5 on their own chain")
+    g.add_argument("--clean", action="store_true", help="first a clean run (same seeds, no cut) to compare f")
+    g.add_argument("--tolerance", type=float, default=0.05, help="relative, f against the clean run's")
     a = ap.parse_args(argv)
     why = unavailable()
     if why:
         print(f"netns_patrol: network namespaces unavailable here ({why}); skipping", flush=True)
         return SKIP
+    signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
+    part = a.scenario == "partition"
+    a.robots = a.robots or (4 if part else 3)
+    a.speed = a.speed if a.speed is not None else (10.0 if part else 100.0)
+    a.duration = a.duration if a.duration is not None else (1000.0 if part else 2200.0)
+    a.cut_at = a.cut_at if a.cut_at is not None else (20.0 if part else 200.0)
+    if part:
+        return partition_main(a)
     from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
     from persmon_planner.scenario import default_instance_path, patrol_nodes

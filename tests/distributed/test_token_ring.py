@@ -380,6 +380,31 @@ def test_restart_with_a_new_plan(inst, start_team):
     assert f > evaluate_markov(inst, list(start_team.values()))["expected_reward"]
 
 
+def test_a_robot_that_missed_a_plan_joins_the_next_one_by_its_id(inst, start_team):
+    """A robot cut off while plan 1 came and went sees only plan 2.  With the generation counted locally it
+    ended at generation 1 against the others' 2 and the two sides ignored each other for good (the ring never
+    converged: tools/netns_patrol.py --scenario partition); with the plan id as ``gen`` they agree."""
+    def run(gen_of):
+        net = make_net(inst, start_team)
+        run_to_convergence(net)
+        t0 = net.now
+        for r, a in net.agents.items():
+            if r != 2:  # plan 1 (the same chains) reaches robots 0 and 1 only
+                net.at(t0 + 1.0, lambda t, a=a: a.restart(t, team=start_team, gen=gen_of(1)), r)
+        for r, a in net.agents.items():  # plan 2 reaches everyone
+            net.at(t0 + 50.0, lambda t, a=a: a.restart(t, team=start_team, gen=gen_of(2)), r)
+        net.run(t0 + 5000.0, stop=lambda n: n.now > t0 + 50.0 and n.all_converged())
+        return net
+
+    counted = run(lambda plan_id: None)
+    assert [a.gen for a in counted.agents.values()] == [2, 2, 1]
+    assert not counted.all_converged()  # the bug: robot 2 alone in generation 1
+    net = run(lambda plan_id: plan_id)
+    assert [a.gen for a in net.agents.values()] == [2, 2, 2]
+    check_converged(net)
+    assert any(m["pid"].startswith("2.") for a in net.agents.values() for m in a.stats["moves"])
+
+
 def test_randomised_scheme_converges(inst, start_team):
     """The randomised next-holder option (in the spirit of [34]) also terminates with consistent views."""
     agents = {r: LocalMoveAgent(r, inst, start_team, scheme="random", seed=5) for r in start_team}

@@ -39,8 +39,9 @@ class RobotNode(DescribedNode):
     ``fail_at`` (sim s after which the robot falls silent, for failure tests; 0 = never);
     ``distributed`` (Markov plans: improve the team's chains by token passing, thesis 4.7) with
     ``objective`` (random|adversarial-time|adversarial-vertex), ``token_timeout``,
-    ``switch_delay``, ``chain_search`` (see persmon_robot.token_ring) and ``alive_timeout`` (sim s
-    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)); ``lease``
+    ``switch_delay``, ``chain_search`` (see persmon_robot.token_ring), ``alive_timeout`` (sim s
+    without a heartbeat before a robot counts as gone; 0 = max(6 heartbeat, 4 token_timeout)) and
+    ``agent_log`` (a JSON-lines file: the agent's team view after every change, for checks); ``lease``
     (wall s, DDS liveliness of its progress topic ``/persmon/progress/robot_<id>``, which carries the
     simulated time up to which every visit has been published, and how many were).
     ``motion``: ``ideal`` (the position is a function of time, visits exact) or ``base`` (drive a base
@@ -74,6 +75,8 @@ class RobotNode(DescribedNode):
         self.switch_delay = float(self.declare_parameter("switch_delay", 10.0).value)
         self.chain_search = bool(self.declare_parameter("chain_search", False).value)
         self.alive_timeout = float(self.declare_parameter("alive_timeout", 0.0).value)
+        self.agent_log = str(self.declare_parameter("agent_log", "").value)
+        self.agent_seen: tuple = ()
         if self.alive_timeout <= 0:
             self.alive_timeout = max(6 * self.heartbeat, 4 * self.token_timeout)
         self.motion_mode = str(self.declare_parameter("motion", "ideal").value)
@@ -201,6 +204,8 @@ class RobotNode(DescribedNode):
         self.get_logger().info(f"robot {self.robot_id}: plan {plan.plan_id} from t={start:g}")
         if self.distributed and plan.kind == "markov" and chain is not None:
             self.start_agent(plan)
+        elif self.agent is not None:  # no part in this plan: leave the ring (a later plan starts a new agent)
+            self.agent = None
 
     # ------------------------------------------------------------------ distributed local moves (4.7)
     def start_agent(self, plan: Plan) -> None:
@@ -214,16 +219,43 @@ class RobotNode(DescribedNode):
         for rid in team:  # every robot of the plan gets alive_timeout to be heard
             self.beats[rid] = max(self.beats.get(rid, now), now)
         if self.agent is None:
+            # the plan id is the generation: the same on every robot, whichever plans each one saw (a robot
+            # cut off while a plan came and went counted one fewer, and the sides ignored each other)
             self.agent = LocalMoveAgent(self.robot_id, self.inst, team, objective=self.objective,
                                         token_timeout=self.token_timeout, switch_delay=self.switch_delay,
-                                        seed=self.seed, chain_search=self.chain_search)
+                                        seed=self.seed, chain_search=self.chain_search, gen=plan.plan_id)
             self.send_tokens(self.agent.start(now))
         else:
-            self.send_tokens(self.agent.restart(now, team))
+            self.send_tokens(self.agent.restart(now, team, gen=plan.plan_id))
 
     def send_tokens(self, msgs: list[Token]) -> None:
         for m in msgs:
             publish_json(self, self.token_pub, m)
+        self.log_agent()
+
+    def log_agent(self) -> None:
+        """``agent_log``: one JSON line whenever the agent's generation, team view (versions), moves,
+        liveness or convergence changed: the chains this robot holds for every robot, and the moves it took
+        part in (tools/netns_patrol.py compares them across robots: both sides of a move hold the same
+        chains)."""
+        a = self.agent
+        if not self.agent_log or a is None:
+            return
+        key = (id(a), a.gen, tuple(sorted(a.versions.items())), len(a.stats["moves"]), a.converged,
+               tuple(sorted(a.alive)), a.in_doubt())
+        if key == self.agent_seen:
+            return
+        old, self.agent_seen = self.agent_seen, key
+        import json
+
+        # an agent keeps its moves across generations; a new agent (a plan after one without us) starts afresh
+        new_moves = a.stats["moves"][old[3]:] if old and old[0] == id(a) else a.stats["moves"]
+        rec = {"t": now_s(self), "robot": self.robot_id, "gen": a.gen,
+               "plan_id": self.segments[-1][2] if self.segments else -1, "converged": a.converged,
+               "alive": sorted(a.alive), "in_doubt": a.in_doubt(), "moves": new_moves,
+               "team": a._team_payload(), "objective": a.team_value()}
+        with open(self.agent_log, "a") as fh:
+            fh.write(json.dumps(rec) + "\n")
 
     def on_token(self, msg: Token) -> None:
         if self.agent is not None and msg.sender != self.robot_id and not self.silent():

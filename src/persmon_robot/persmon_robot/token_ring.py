@@ -104,7 +104,7 @@ class LocalMoveAgent(TurnPhase, CommitPhase):
                  moves: tuple[int, ...] = (1, 2), token_timeout: float = 30.0, reply_timeout: float = 5.0,
                  switch_delay: float = 10.0, seed: int = 0, scheme: str = "ring", token_retries: int = 3,
                  max_attempts: int = 3, chain_search: bool = False, chain_tol: float = 1e-3,
-                 chain_evaluations: int = 400, move_tol: float = 1e-4) -> None:
+                 chain_evaluations: int = 400, move_tol: float = 1e-4, gen: int = 0) -> None:
         if robot_id not in team:
             raise ValueError(f"robot_id {robot_id} is not in team {sorted(team)}")
         if scheme not in ("ring", "random"):
@@ -127,7 +127,7 @@ class LocalMoveAgent(TurnPhase, CommitPhase):
         self.chain_tol = float(chain_tol)
         self.chain_evaluations = int(chain_evaluations)
         self.move_tol = float(move_tol)
-        self.gen = 0
+        self.gen = int(gen)  # the plan generation (the node: the plan id), in every message; see restart
         self.alive: set[int] = set(team)
         self.stats: dict[str, Any] = {"rounds": 0, "messages_sent": 0, "moves": [], "turns": 0, "proposals": 0,
                                       "rejected": 0, "aborts_sent": 0, "regenerations": 0, "restarts": 0,
@@ -202,11 +202,17 @@ class LocalMoveAgent(TurnPhase, CommitPhase):
         self._running = True
         return self._kick(now)
 
-    def restart(self, now: float, team: dict[int, MarkovPolicy] | None = None) -> list[Token]:
-        """Something changed (a new plan ``team``, or parameters such as :attr:`objective`): run again."""
+    def restart(self, now: float, team: dict[int, MarkovPolicy] | None = None, *, gen: int | None = None
+                ) -> list[Token]:
+        """Something changed (a new plan ``team``, or parameters such as :attr:`objective`): run again.
+
+        ``gen``: the new plan's generation, the same on every robot (the node passes the plan id).  Without
+        it a new ``team`` counts up from our own last generation, which agrees across robots only if each
+        saw every plan: a robot cut off while a plan came and went (netns partition, tools/netns_patrol.py)
+        counted one generation fewer than the others, and the two sides ignored each other for good."""
         self.stats["restarts"] += 1
         if team is not None:
-            self.gen += 1
+            self.gen = self.gen + 1 if gen is None else int(gen)
             self._reset_team(team)
             self.alive &= set(self.team) | {self.id}
         self.converged = False

@@ -92,6 +92,7 @@ PARAMETERS: dict[str, str] = {
     "switch_delay": "sim s between agreeing a move and switching chains",
     "chain_search": "improve the own chain by Algorithm 5 before proposing moves",
     "alive_timeout": "sim s without a heartbeat before a peer is presumed gone (0 = from heartbeat and token_timeout)",
+    "agent_log": "JSON-lines file of the token agent's team view after each change ('' = none; for checks)",
     "motion": "ideal (position a function of time) or base (drive a base via goal_pose / odom)",
     "visit_batch": "visits sent in one message at most",
     "outbox_limit": "visits held while no monitor is matched",
