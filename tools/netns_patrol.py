@@ -28,8 +28,8 @@ unavailable (the message says why).
 ``--speed`` the windows in simulated time must grow with it.
 
 ``--scenario partition``: a distributed Markov team (``distributed:=true``, token passing, thesis 4.7,
-Algorithm 6) of ``--robots`` (default 4); once the token circulates (sim t >= ``--cut-at`` and a move
-adopted, none converged) the links of the ``--cut-robots`` (default the last two) go down *at once* for
+Algorithm 6) of ``--robots`` (default 4); while the token circulates (at sim t >= ``--cut-at``, with
+the ring not converged; the robots start it when they get the plan, before the clock runs) the links of the ``--cut-robots`` (default the last two) go down *at once* for
 ``--cut-wall`` *wall* s (default 30: DDS's leases are wall time), then come back.  Each robot writes its
 agent's team view after every change (robot parameter ``agent_log``).  Checks: every visit each robot
 published reached the monitor (received == sent); both sides of every adopted move hold the same chains
@@ -326,7 +326,8 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
     rp = {k: {"agent_log": str(out / f"agent_r{k}.jsonl")} for k in range(a.robots)}
     specs = patrol_nodes(robots=a.robots, kind="markov", algorithm="regions", speed=a.speed, stop_at=a.duration,
                          seed=a.seed, output_dir=str(out), report_period=10.0, distributed=True,
-                         chain_search=a.chain_search, robot_params=rp, viz=False)
+                         chain_search=a.chain_search, robot_params=rp, viz=False,
+                         monitor_params={"replan": not a.no_replan})
     net = Net(a.prefix, a.robots)
     procs: list = []
     info: dict = {"cut_t": None, "restore_t": None, "converged_t": None}
@@ -348,10 +349,11 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
                       flush=True)
                 time.sleep(1.0)  # the last log lines
                 return 0, info
-            if not clean and state == "connected" and t >= a.cut_at and rs["moves"] > 0:
+            if not clean and state == "connected" and t >= a.cut_at:  # (t > 0: the clock runs, it heard all)
                 if rs["converged"]:
-                    print(f"netns_patrol: the ring converged before the cut (t~{t:g}); lower --cut-at", flush=True)
-                    return 1, info
+                    print(f"netns_patrol: the ring converged before the cut (t~{t:g}): nothing circulates",
+                          flush=True)
+                    return 2, info
                 for k in cut:
                     net.link(k, False)
                 state, cut_wall, info["cut_t"] = "cut", time.monotonic(), t
@@ -362,7 +364,7 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
                     net.link(k, True)
                 state, info["restore_t"] = "restored", t
                 print(f"netns_patrol: t~{t:g}: links of robots {cut} up after {a.cut_wall:g} wall s", flush=True)
-            time.sleep(0.2)
+            time.sleep(0.05 if state == "connected" else 0.2)  # (the cut must come before the ring converges)
         if clock.poll() is None:
             print("netns_patrol: timed out", flush=True)
             return 1, info
@@ -407,7 +409,12 @@ def partition_main(a) -> int:
         res, f_clean = check_ring(inst, read_agent_logs(out / "clean"), robots, None)
         results += [("clean run: " + n, ok, d) for n, ok, d in res if "converged" in n]
         print(f"netns_patrol: clean run: f = {f_clean} (converged at t~{info['converged_t']})", flush=True)
-    code, info = run_partition(a, inst, out / "partition", cut, clean=False)
+    for attempt in range(a.attempts):
+        # the robots start the ring when they get the plan, before the clock runs, and with every peer matched
+        # in time it may converge then (in frozen time, token messages only): try again
+        code, info = run_partition(a, inst, out / "partition", cut, clean=False)
+        if code != 2:
+            break
     if code:
         return code
     s = json.loads((out / "partition" / "summary.json").read_text())
@@ -424,7 +431,8 @@ def partition_main(a) -> int:
         results.append((f"team objective within {a.tolerance:.0%} of the clean run's", ok,
                         f"after the partition f = {f}, clean run f = {f_clean}"
                         + (f" ({(f - f_clean) / f_clean:+.2%})" if f is not None and f_clean else "")))
-    summary = {"speed": a.speed, "robots": a.robots, "cut_robots": cut, "cut_wall": a.cut_wall, **info,
+    summary = {"speed": a.speed, "robots": a.robots, "replan": not a.no_replan, "cut_robots": cut,
+               "cut_wall": a.cut_wall, "duration": a.duration, **info,
                "f": f, "f_clean": f_clean, "events": ev, "plans": plans,
                "checks": [{"name": n, "ok": ok, "detail": d} for n, ok, d in results]}
     (out / "partition_result.json").write_text(json.dumps(summary, indent=1))
@@ -443,10 +451,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="cut: one robot of a walk plan; partition: two robots of a distributed Markov team")
     ap.add_argument("--robots", type=int, default=None, help="default 3 (cut), 4 (partition)")
     ap.add_argument("--algorithm", default="tsp-spacing")
-    ap.add_argument("--speed", type=float, default=None, help="default 100 (cut), 10 (partition)")
+    ap.add_argument("--speed", type=float, default=None, help="default 100 (cut), 20 (partition)")
     ap.add_argument("--duration", type=float, default=None, help="sim s; default 2200 (cut), 1000 (partition)")
     ap.add_argument("--cut-robot", type=int, default=None, help="default: the last robot")
-    ap.add_argument("--cut-at", type=float, default=None, help="sim s; default 200 (cut), 20 (partition)")
+    ap.add_argument("--cut-at", type=float, default=None, help="sim s; default 200 (cut), 1 (partition: once the clock runs, if the ring has not converged)")
     ap.add_argument("--restore-at", type=float, default=1200.0)
     ap.add_argument("--prefix", default=f"pm{os.getpid() % 1000}", help="names of the links and namespaces")
     ap.add_argument("--out", default="out/netns")
@@ -456,9 +464,15 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--cut-robots", default="", help="two robot ids, e.g. 2,3 (default: the last two)")
     g.add_argument("--cut-wall", type=float, default=30.0, help="wall s the two links stay down")
     g.add_argument("--seed", type=int, default=0, help="the plan's and the robots' seeds")
-    g.add_argument("--chain-search", action="store_true", help="robots also run Algorithm 5 on their own chain")
+    g.add_argument("--chain-search", action="store_true",
+                   help="robots also run Algorithm 5 on their own chain (persmon demo --distributed's default; "
+                        "its outcome depends on message timing, so two clean runs differ by more than 5 %%)")
+    g.add_argument("--attempts", type=int, default=3,
+                   help="partition runs to try when the ring converged before the clock ran (then nothing circulates)")
     g.add_argument("--clean", action="store_true", help="first a clean run (same seeds, no cut) to compare f")
     g.add_argument("--tolerance", type=float, default=0.05, help="relative, f against the clean run's")
+    g.add_argument("--no-replan", action="store_true",
+                   help="the monitor does not re-plan on a loss: the ring alone heals (heartbeats, set_alive)")
     a = ap.parse_args(argv)
     why = unavailable()
     if why:
@@ -467,9 +481,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
     part = a.scenario == "partition"
     a.robots = a.robots or (4 if part else 3)
-    a.speed = a.speed if a.speed is not None else (10.0 if part else 100.0)
+    a.speed = a.speed if a.speed is not None else (20.0 if part else 100.0)
     a.duration = a.duration if a.duration is not None else (1000.0 if part else 2200.0)
-    a.cut_at = a.cut_at if a.cut_at is not None else (20.0 if part else 200.0)
+    a.cut_at = a.cut_at if a.cut_at is not None else (1.0 if part else 200.0)
     if part:
         return partition_main(a)
     from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready

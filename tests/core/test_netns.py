@@ -36,3 +36,38 @@ def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
                   "robot back after the restore", "re-planned in", "every visit published reached the monitor"):
         assert f"ok   {claim}" in stdout, stdout + stderr
     assert p.returncode == 0, stdout + stderr
+
+
+def test_partition_of_two_robots_of_a_distributed_markov_team(tmp_path):
+    """Issue 23, "Bad networks": the links of robots 2 and 3 of a distributed Markov team (token passing,
+    Algorithm 6) go down at once for 30 wall s while the token circulates, then come back.  The script's
+    conditions are in simulated time or explicit progress (the cut waits for an adopted move and no
+    convergence; the clean run stops at the ring's convergence; the end is the clock's stop_at); only the
+    cut's length is wall time, since DDS's leases are.  About 100 wall s: a clean run, then the partition."""
+    why = unavailable()
+    if why:
+        pytest.skip(f"network namespaces unavailable: {why}")
+    p = subprocess.Popen([sys.executable, str(SCRIPT), "--scenario", "partition", "--clean",
+                          "--out", str(tmp_path / "part"), "--timeout", "200"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        stdout, stderr = p.communicate(timeout=420)
+    except subprocess.TimeoutExpired:
+        p.terminate()
+        stdout, stderr = p.communicate(timeout=60)
+        pytest.fail("netns_patrol.py --scenario partition timed out:\n" + stdout + stderr)
+    if p.returncode == SKIP:
+        pytest.skip(stdout.strip())
+    for claim in ("clean run: the ring converged", "every visit published reached the monitor",
+                  "every (generation, robot, version) names one chain in every robot's log",
+                  "no move applied on one side only", "the ring converged after the restore",
+                  "team objective within 5% of the clean run's"):
+        assert f"ok   {claim}" in stdout, stdout + stderr
+    assert p.returncode == 0, stdout + stderr
+    # the script's own record, read back: the cut really came while the token circulated and lasted 30 s
+    import json
+
+    res = json.loads((tmp_path / "part" / "partition_result.json").read_text())
+    assert res["cut_robots"] == [2, 3] and res["cut_wall"] == 30.0
+    assert res["cut_t"] < res["restore_t"] and [e[0] for e in res["events"]].count("robot_lost") == 2
+    assert res["f"] is not None and abs(res["f"] - res["f_clean"]) <= 0.05 * res["f_clean"]

@@ -250,7 +250,7 @@ class RobotNode(DescribedNode):
 
         # an agent keeps its moves across generations; a new agent (a plan after one without us) starts afresh
         new_moves = a.stats["moves"][old[3]:] if old and old[0] == id(a) else a.stats["moves"]
-        rec = {"t": now_s(self), "robot": self.robot_id, "gen": a.gen,
+        rec = {"t": now_s(self), "wall": time.time(), "robot": self.robot_id, "gen": a.gen,
                "plan_id": self.segments[-1][2] if self.segments else -1, "converged": a.converged,
                "alive": sorted(a.alive), "in_doubt": a.in_doubt(), "moves": new_moves,
                "team": a._team_payload(), "objective": a.team_value()}
