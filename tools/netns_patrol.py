@@ -27,16 +27,19 @@ unavailable (the message says why).
 (the defaults; about 30 wall s).  The loss comes a lease (2 wall s) after the cut, so at a higher
 ``--speed`` the windows in simulated time must grow with it.
 
-``--scenario partition``: a distributed Markov team (``distributed:=true``, token passing, thesis 4.7,
-Algorithm 6) of ``--robots`` (default 4); while the token circulates (at sim t >= ``--cut-at``, with
-the ring not converged; the robots start it when they get the plan, before the clock runs) the links of the ``--cut-robots`` (default the last two) go down *at once* for
-``--cut-wall`` *wall* s (default 30: DDS's leases are wall time), then come back.  Each robot writes its
-agent's team view after every change (robot parameter ``agent_log``).  Checks: every visit each robot
-published reached the monitor (received == sent); both sides of every adopted move hold the same chains
-(per generation, robot and version, every robot's log names one chain; a move k committed is applied by
-r in the same generation); the ring converged after the restore (every robot, the last generation) on
-identical views that partition V; and its team objective f is within ``--tolerance`` (5 %) of a clean
-run's with the same seeds (``--clean``, run first without the cut; it stops at convergence).
+``--scenario partition`` (or ``--kind markov``; issue 23): a distributed Markov team (``distributed:=true``,
+token passing, thesis 4.7, Algorithm 6; local moves only unless ``--chain-search``) of ``--robots``
+(default 4) on the shipped instance (or, with ``--n``, on ``random_stochastic_instance(--n,
+--instance-seed)``, 4.9.1's construction).  While the token circulates (at sim t >= ``--cut-at``, with the
+ring not converged; the robots start it when they get the plan, before the clock runs) the links of the
+``--cut-robots`` (default the last two) go down *at once* for ``--cut-for`` *wall* s (default 30: DDS's
+leases are wall time), then come back.  Each robot writes its agent's team view after every change (robot
+parameter ``agent_log``).  Checks: every visit each robot published reached the monitor (received == sent
+== rows in visits.csv); both sides of every adopted move hold the same chains (per generation, robot and
+version, every robot's log names one chain; a move k committed is applied by r in the same generation);
+the ring converged after the restore (every robot, the last generation) on identical views that partition
+V; and its team objective f is within ``--tolerance`` (5 %) of a clean run's with the same seeds
+(``--clean``: run first without the cut, stopped at convergence; ``--cut-robots none``: the clean run only).
 
     sudo .venv/bin/python tools/netns_patrol.py --scenario partition --clean --out out/netns-partition
 """
@@ -321,10 +324,11 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
     from persmon_planner.scenario import patrol_nodes
 
     out.mkdir(parents=True, exist_ok=True)
-    for f in ["summary.json", "visits.csv", *[x.name for x in out.glob("agent_r*.jsonl")]]:
+    for f in ["summary.json", "visits.csv", "planner_state.json", *[x.name for x in out.glob("agent_r*.jsonl")]]:
         (out / f).unlink(missing_ok=True)
     rp = {k: {"agent_log": str(out / f"agent_r{k}.jsonl")} for k in range(a.robots)}
-    specs = patrol_nodes(robots=a.robots, kind="markov", algorithm="regions", speed=a.speed, stop_at=a.duration,
+    specs = patrol_nodes(robots=a.robots, instance=a.instance, kind="markov", algorithm="regions", speed=a.speed,
+                         stop_at=a.duration,
                          seed=a.seed, output_dir=str(out), report_period=10.0, distributed=True,
                          chain_search=a.chain_search, robot_params=rp, viz=False,
                          monitor_params={"replan": not a.no_replan})
@@ -359,11 +363,11 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
                 state, cut_wall, info["cut_t"] = "cut", time.monotonic(), t
                 print(f"netns_patrol: t~{t:g}: links of robots {cut} down (token circulating: "
                       f"{rs['moves']} move records, generation {rs['gen']})", flush=True)
-            elif state == "cut" and time.monotonic() - cut_wall >= a.cut_wall:
+            elif state == "cut" and time.monotonic() - cut_wall >= a.cut_for:
                 for k in cut:
                     net.link(k, True)
                 state, info["restore_t"] = "restored", t
-                print(f"netns_patrol: t~{t:g}: links of robots {cut} up after {a.cut_wall:g} wall s", flush=True)
+                print(f"netns_patrol: t~{t:g}: links of robots {cut} up after {a.cut_for:g} wall s", flush=True)
             time.sleep(0.05 if state == "connected" else 0.2)  # (the cut must come before the ring converges)
         if clock.poll() is None:
             print("netns_patrol: timed out", flush=True)
@@ -394,11 +398,23 @@ def partition_main(a) -> int:
     from persmon_planner.instance import load_instance
     from persmon_planner.scenario import default_instance_path
 
-    inst = load_instance(default_instance_path())
-    cut = [int(x) for x in a.cut_robots.split(",")] if a.cut_robots else [a.robots - 2, a.robots - 1]
-    if len(cut) != 2 or not all(0 <= k < a.robots for k in cut) or len(set(cut)) != 2:
-        raise SystemExit(f"--cut-robots: expected two distinct robot ids below --robots {a.robots}, got {cut}")
     out = Path(a.out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    if a.n:
+        from persmon_planner.instance import save_instance
+        from persmon_planner.instance.generate import random_stochastic_instance
+
+        inst = random_stochastic_instance(a.n, seed=a.instance_seed)
+        a.instance = str(out / "instance.json")
+        save_instance(inst, a.instance)
+    else:
+        inst, a.instance = load_instance(default_instance_path()), ""
+    if a.cut_robots == "none":
+        a.clean, cut = True, []
+    else:
+        cut = [int(x) for x in a.cut_robots.split(",")] if a.cut_robots else [a.robots - 2, a.robots - 1]
+        if len(cut) != 2 or not all(0 <= k < a.robots for k in cut) or len(set(cut)) != 2:
+            raise SystemExit(f"--cut-robots: expected two distinct robot ids below --robots {a.robots}, got {cut}")
     robots = list(range(a.robots))
     results: list[tuple[str, bool, str]] = []
     f_clean = None
@@ -409,7 +425,11 @@ def partition_main(a) -> int:
         res, f_clean = check_ring(inst, read_agent_logs(out / "clean"), robots, None)
         results += [("clean run: " + n, ok, d) for n, ok, d in res if "converged" in n]
         print(f"netns_patrol: clean run: f = {f_clean} (converged at t~{info['converged_t']})", flush=True)
-    for attempt in range(a.attempts):
+        if not cut:
+            for name, ok, detail in results:
+                print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}", flush=True)
+            return 0 if all(ok for _, ok, _ in results) else 1
+    for _attempt in range(a.attempts):
         # the robots start the ring when they get the plan, before the clock runs, and with every peer matched
         # in time it may converge then (in frozen time, token messages only): try again
         code, info = run_partition(a, inst, out / "partition", cut, clean=False)
@@ -432,7 +452,7 @@ def partition_main(a) -> int:
                         f"after the partition f = {f}, clean run f = {f_clean}"
                         + (f" ({(f - f_clean) / f_clean:+.2%})" if f is not None and f_clean else "")))
     summary = {"speed": a.speed, "robots": a.robots, "replan": not a.no_replan, "cut_robots": cut,
-               "cut_wall": a.cut_wall, "duration": a.duration, **info,
+               "cut_wall": a.cut_for, "duration": a.duration, **info,
                "f": f, "f_clean": f_clean, "events": ev, "plans": plans,
                "checks": [{"name": n, "ok": ok, "detail": d} for n, ok, d in results]}
     (out / "partition_result.json").write_text(json.dumps(summary, indent=1))
@@ -454,16 +474,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--speed", type=float, default=None, help="default 100 (cut), 20 (partition)")
     ap.add_argument("--duration", type=float, default=None, help="sim s; default 2200 (cut), 1000 (partition)")
     ap.add_argument("--cut-robot", type=int, default=None, help="default: the last robot")
-    ap.add_argument("--cut-at", type=float, default=None, help="sim s; default 200 (cut), 1 (partition: once the clock runs, if the ring has not converged)")
+    ap.add_argument("--cut-at", type=float, default=None,
+                    help="sim s; default 200 (cut), 1 (partition: once the clock runs, the ring not converged)")
     ap.add_argument("--restore-at", type=float, default=1200.0)
     ap.add_argument("--prefix", default=f"pm{os.getpid() % 1000}", help="names of the links and namespaces")
     ap.add_argument("--out", default="out/netns")
     ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
+    ap.add_argument("--kind", default="walks", choices=["walks", "markov"], help="markov: --scenario partition")
     g = ap.add_argument_group("partition")
-    g.add_argument("--cut-robots", default="", help="two robot ids, e.g. 2,3 (default: the last two)")
-    g.add_argument("--cut-wall", type=float, default=30.0, help="wall s the two links stay down")
+    g.add_argument("--cut-robots", default="", help="two robot ids, e.g. 2,3 (default: the last two; "
+                                                    "'none': the clean run only)")
+    g.add_argument("--cut-for", type=float, default=30.0, help="wall s the two links stay down")
     g.add_argument("--seed", type=int, default=0, help="the plan's and the robots' seeds")
+    g.add_argument("--n", type=int, default=0, help="vertices of a 4.9.1 instance (0: the shipped instance)")
+    g.add_argument("--instance-seed", type=int, default=1, help="with --n: the instance's seed")
     g.add_argument("--chain-search", action="store_true",
                    help="robots also run Algorithm 5 on their own chain (persmon demo --distributed's default; "
                         "its outcome depends on message timing, so two clean runs differ by more than 5 %%)")
@@ -479,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"netns_patrol: network namespaces unavailable here ({why}); skipping", flush=True)
         return SKIP
     signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
-    part = a.scenario == "partition"
+    part = a.scenario == "partition" or a.kind == "markov"
     a.robots = a.robots or (4 if part else 3)
     a.speed = a.speed if a.speed is not None else (20.0 if part else 100.0)
     a.duration = a.duration if a.duration is not None else (1000.0 if part else 2200.0)
@@ -493,7 +518,7 @@ def main(argv: list[str] | None = None) -> int:
     cut = a.robots - 1 if a.cut_robot is None else a.cut_robot
     out = Path(a.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    for f in ("summary.json", "visits.csv"):
+    for f in ("summary.json", "visits.csv", "planner_state.json"):  # a new run: no record or plan to resume
         (out / f).unlink(missing_ok=True)
     inst = load_instance(default_instance_path())
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,

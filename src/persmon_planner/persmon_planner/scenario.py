@@ -83,7 +83,8 @@ def patrol_nodes(
     max_speed, ...) run in namespace ``robot_<k>`` and talk over ``/robot_<k>/goal_pose`` and ``odom``;
     with ``base_params["engine"] == "irsim"`` one ``base_sim`` in the root namespace serves every robot.
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
-    ``team_key_file``: the planner, monitor and robots sign and verify their messages with this key.
+    ``team_key_file``: every node but the recorder signs and verifies its messages with this key (the clock
+    verifies the progress it paces by).
     ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message;
     ``robot_tick``: wall s between an ideal-motion walk robot's steps (each step of 22 processes costs the
     machine a wake-up; its visits are exact whatever the step)."""
@@ -113,6 +114,8 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
                   "robots": int(robots if planner_robots is None else planner_robots), "seed": int(seed),
+                  # a planner started again (respawn) publishes the plan in force, not a new plan from t = 0
+                  **({"state_file": str(Path(output_dir) / "planner_state.json")} if output_dir else {}),
                   **(planner_params or {})}),
         NodeSpec("persmon_planner", "monitor", "persmon-monitor", "persmon_monitor",
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
@@ -126,7 +129,9 @@ def patrol_nodes(
     for k in range(robots):
         params: dict[str, Any] = {"robot_id": k, "seed": int(seed) * 100 + k, "distributed": bool(distributed),
                                   "chain_search": bool(chain_search), "objective": objective,
-                                  "visit_batch": int(visit_batch)}
+                                  "visit_batch": int(visit_batch),
+                                  # started again while the team runs (respawn), a robot rejoins its schedule there
+                                  "rejoin": True}
         if base:
             params.update(motion="base", initial_pose=True)
         elif kind == "walks":  # (Markov robots keep their default step: token passing runs on it)
@@ -147,6 +152,7 @@ def patrol_nodes(
         nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", "persmon_base_sim", bp, ""))
     if team_key_file:
         for s_ in nodes + extra:
-            if s_.executable in ("planner", "monitor", "robot", "base_sim", "markers", "viz", "world", "estimator"):
+            if s_.executable in ("clock", "planner", "monitor", "robot", "base_sim", "markers", "viz", "world",
+                                 "estimator"):
                 s_.parameters["team_key_file"] = str(team_key_file)
     return nodes + extra
