@@ -3,12 +3,14 @@
 
 Needs root and ``ip`` (iproute2).  It creates, and removes at the end:
 
-* a bridge ``<prefix>br`` in the root namespace with 10.231.0.1/24,
+* a bridge ``<prefix>br`` in the root namespace with 10.231.X.1/24 (X the first 10.231.X.0/24 no interface
+  holds yet, chosen under a file lock: two runs at once, e.g. two test sessions, must not share a subnet,
+  or each one's root nodes talk to the other's bridge; X = 0 on a machine with no other run),
 * per robot k a namespace ``<prefix>-r<k>`` and a veth pair ``<prefix>v<k>`` (root side, on the
-  bridge) / ``<prefix>v<k>p`` (inside, 10.231.0.<10+k>/24).
+  bridge) / ``<prefix>v<k>p`` (inside, 10.231.X.<10+k>/24).
 
 DDS traffic stays on those addresses: each process gets a Fast DDS profile whose only transport
-is UDPv4 whitelisted to its own 10.231.0.x address (no shared memory, which would bypass the
+is UDPv4 whitelisted to its own 10.231.X.x address (no shared memory, which would bypass the
 veth, and no loopback or host interface), and ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` lets
 discovery multicast cross the bridge.  The nodes are the usual ones, unchanged: clock, planner and
 monitor in the root namespace, ``persmon-robot`` started with ``ip netns exec``.
@@ -113,14 +115,34 @@ class Net:
     def veth(self, k: int) -> str:
         return f"{self.prefix}v{k}"
 
+    subnet = 0  # X of 10.231.X.0/24, chosen by setup
+
+    def addr(self, k: int | None) -> str:
+        return f"10.231.{self.subnet}.1" if k is None else f"10.231.{self.subnet}.{10 + k}"
+
     @staticmethod
-    def addr(k: int | None) -> str:
-        return "10.231.0.1" if k is None else f"10.231.0.{10 + k}"
+    def _taken() -> set[int]:
+        """The X of every 10.231.X.* address in the root namespace and in every namespace."""
+        import re
+
+        out = sh("ip", "-o", "addr", "show", check=False).stdout
+        for ns in sh("ip", "netns", "list", check=False).stdout.split():
+            if not ns.startswith("("):
+                out += sh("ip", "-n", ns, "-o", "addr", "show", check=False).stdout
+        return {int(m) for m in re.findall(r"inet 10\.231\.(\d+)\.", out)}
 
     def setup(self) -> None:
+        import fcntl
+
         self.cleanup()
-        sh("ip", "link", "add", self.bridge, "type", "bridge")
-        sh("ip", "addr", "add", "10.231.0.1/24", "dev", self.bridge)
+        with open("/tmp/persmon-netns.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # choose and take the subnet in one step
+            free = sorted(set(range(256)) - self._taken())
+            if not free:
+                raise SystemExit("netns_patrol: every 10.231.X.0/24 is in use")
+            self.subnet = free[0]
+            sh("ip", "link", "add", self.bridge, "type", "bridge")
+            sh("ip", "addr", "add", f"{self.addr(None)}/24", "dev", self.bridge)
         sh("ip", "link", "set", self.bridge, "up")
         for k in range(self.robots):
             ns, v = self.ns(k), self.veth(k)
@@ -529,8 +551,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
     try:
         net.setup()
-        print(f"netns_patrol: bridge {net.bridge} 10.231.0.1/24; robots in namespaces "
-              f"{[net.ns(k) for k in range(a.robots)]} at 10.231.0.10..{9 + a.robots}", flush=True)
+        print(f"netns_patrol: bridge {net.bridge} {net.addr(None)}/24; robots in namespaces "
+              f"{[net.ns(k) for k in range(a.robots)]} at {net.addr(0)}..{9 + a.robots}", flush=True)
         procs = start([s for s in specs if s.executable != "clock"], net, out)
         if not wait_ready(out, specs, timeout=min(180.0, a.timeout)):
             print(f"netns_patrol: nodes did not come up across the namespaces (see {out / 'logs'})", flush=True)
