@@ -58,6 +58,7 @@ nav:
       - Authentication and hostile input: security.md
   - Reliability:
       - Fast clocks, lost robots and hosts: liveness.md
+      - Network partitions (namespaces): netns-partitions.md
   - Recording and watching: recording.md
   - Benchmarks: benchmarks.md
   - Tests: testing.md

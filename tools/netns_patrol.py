@@ -494,7 +494,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, default=None, help="default 3 (cut), 4 (partition)")
     ap.add_argument("--algorithm", default="tsp-spacing")
     ap.add_argument("--speed", type=float, default=None, help="default 100 (cut), 20 (partition)")
-    ap.add_argument("--duration", type=float, default=None, help="sim s; default 2200 (cut), 1000 (partition)")
+    ap.add_argument("--duration", type=float, default=None, help="sim s; default 2200 (cut), 1400 (partition)")
     ap.add_argument("--cut-robot", type=int, default=None, help="default: the last robot")
     ap.add_argument("--cut-at", type=float, default=None,
                     help="sim s; default 200 (cut), 1 (partition: once the clock runs, the ring not converged)")
@@ -529,7 +529,7 @@ def main(argv: list[str] | None = None) -> int:
     part = a.scenario == "partition" or a.kind == "markov"
     a.robots = a.robots or (4 if part else 3)
     a.speed = a.speed if a.speed is not None else (20.0 if part else 100.0)
-    a.duration = a.duration if a.duration is not None else (1000.0 if part else 2200.0)
+    a.duration = a.duration if a.duration is not None else (1400.0 if part else 2200.0)
     a.cut_at = a.cut_at if a.cut_at is not None else (1.0 if part else 200.0)
     if part:
         return partition_main(a)

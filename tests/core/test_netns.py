@@ -43,7 +43,7 @@ def test_partition_of_two_robots_of_a_distributed_markov_team(tmp_path):
     Algorithm 6) go down at once for 30 wall s while the token circulates, then come back.  The script's
     conditions are in simulated time or explicit progress (the cut waits for an adopted move and no
     convergence; the clean run stops at the ring's convergence; the end is the clock's stop_at); only the
-    cut's length is wall time, since DDS's leases are.  About 100 wall s: a clean run, then the partition."""
+    cut's length is wall time, since DDS's leases are.  About 90-120 wall s: a clean run, then the partition."""
     why = unavailable()
     if why:
         pytest.skip(f"network namespaces unavailable: {why}")
