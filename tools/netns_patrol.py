@@ -368,7 +368,7 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
         t0, state, cut_wall = time.monotonic(), "connected", 0.0
         while clock.poll() is None and time.monotonic() - t0 < a.timeout:
             t = _sim_time(out)
-            rs = ring_state(out)
+            rs = ring_state(out) if state == "connected" else {}  # (the logs are read only until the cut)
             if clean and state == "connected" and len(rs["converged"]) == a.robots and rs["moves"] > 0:
                 info["converged_t"] = rs["t"]
                 print(f"netns_patrol: clean run: t~{t:g}: the ring converged ({rs['moves']} move records)",
