@@ -63,6 +63,7 @@ nav:
       - Message validity: message-validity.md
   - Reliability:
       - Fast clocks, lost robots and hosts: liveness.md
+      - Network partitions (namespaces): netns-partitions.md
   - Recording and watching: recording.md
   - Benchmarks: benchmarks.md
   - Tests:

@@ -14,7 +14,6 @@ sys.path.insert(0, str(SCRIPT.parent))
 from netns_patrol import SKIP, unavailable  # noqa: E402
 
 
-@pytest.mark.xdist_group("machine")  # host network namespaces and links: one such test at a time
 def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
     why = unavailable()
     if why:
@@ -39,36 +38,36 @@ def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
     assert p.returncode == 0, stdout + stderr
 
 
-def run_markov(tmp_path, name: str, *args: str) -> tuple[str, float]:
-    p = subprocess.Popen([sys.executable, str(SCRIPT), "--kind", "markov", "--robots", "3", "--speed", "30",
-                          "--duration", "5400", "--cut-at", "600", "--subnet", "233", "--out", str(tmp_path / name),
-                          "--timeout", "700", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env=dict(os.environ))
-    try:
-        stdout, stderr = p.communicate(timeout=800)
-    except subprocess.TimeoutExpired:
-        p.terminate()
-        stdout, stderr = p.communicate(timeout=60)
-        pytest.fail("netns_patrol.py --kind markov timed out:\n" + stdout + stderr)
-    f = next(float(line.rsplit("=", 1)[1]) for line in stdout.splitlines() if "team objective f =" in line)
-    return stdout + stderr, f
-
-
-@pytest.mark.xfail(reason="found by this test (docs/reliability.md, Limits): after two robots come back a few wall s "
-                          "apart the team is re-planned twice and ends with robots on different plans' chains "
-                          "(overlapping vertex sets), and its f falls short of a clean run's", strict=False)
-def test_markov_team_two_links_cut_for_30_s_loses_no_visit_and_converges(tmp_path):
-    """Issue 23: a distributed Markov team, two robots' links cut together for 30 wall s while the token
-    circulates: every visit each robot published reaches the monitor, no move is applied on one side only, and
-    the ring converges to a team objective within 5 % of a clean run's."""
+def test_partition_of_two_robots_of_a_distributed_markov_team(tmp_path):
+    """Issue 23, "Bad networks": the links of robots 2 and 3 of a distributed Markov team (token passing,
+    Algorithm 6) go down at once for 30 wall s while the token circulates, then come back.  The script's
+    conditions are in simulated time or explicit progress (the cut waits for an adopted move and no
+    convergence; the clean run stops at the ring's convergence; the end is the clock's stop_at); only the
+    cut's length is wall time, since DDS's leases are.  About 90-120 wall s: a clean run, then the partition."""
     why = unavailable()
     if why:
         pytest.skip(f"network namespaces unavailable: {why}")
-    clean, f_clean = run_markov(tmp_path, "clean", "--cut-robots", "none")
-    cut, f_cut = run_markov(tmp_path, "cut", "--cut-for", "30")
-    for claim in ("every visit published reached the monitor", "the cut robots lost, and only they",
-                  "the cut robots back after the restore"):
-        assert f"ok   {claim}" in cut, cut
-    assert "ok   every visit published reached the monitor" in clean, clean
-    assert "ok   no move applied on one side only" in cut, cut
-    assert abs(f_cut - f_clean) <= 0.05 * f_clean, (f_cut, f_clean)
+    p = subprocess.Popen([sys.executable, str(SCRIPT), "--scenario", "partition", "--clean",
+                          "--out", str(tmp_path / "part"), "--timeout", "200"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        stdout, stderr = p.communicate(timeout=420)
+    except subprocess.TimeoutExpired:
+        p.terminate()
+        stdout, stderr = p.communicate(timeout=60)
+        pytest.fail("netns_patrol.py --scenario partition timed out:\n" + stdout + stderr)
+    if p.returncode == SKIP:
+        pytest.skip(stdout.strip())
+    for claim in ("clean run: the ring converged", "every visit published reached the monitor",
+                  "every (generation, robot, version) names one chain in every robot's log",
+                  "no move applied on one side only", "the ring converged after the restore",
+                  "team objective within 5% of the clean run's"):
+        assert f"ok   {claim}" in stdout, stdout + stderr
+    assert p.returncode == 0, stdout + stderr
+    # the script's own record, read back: the cut really came while the token circulated and lasted 30 s
+    import json
+
+    res = json.loads((tmp_path / "part" / "partition_result.json").read_text())
+    assert res["cut_robots"] == [2, 3] and res["cut_wall"] == 30.0
+    assert res["cut_t"] < res["restore_t"] and [e[0] for e in res["events"]].count("robot_lost") == 2
+    assert res["f"] is not None and abs(res["f"] - res["f_clean"]) <= 0.05 * res["f_clean"]
