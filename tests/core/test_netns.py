@@ -63,6 +63,8 @@ def test_markov_team_two_links_cut_for_30_s_loses_no_visit_and_converges(tmp_pat
     why = unavailable()
     if why:
         pytest.skip(f"network namespaces unavailable: {why}")
+    if not os.environ.get("PERSMON_SLOW"):
+        pytest.skip("two 5,400-sim-s runs (about 6 wall min): set PERSMON_SLOW=1")
     clean, f_clean = run_markov(tmp_path, "clean", "--cut-robots", "none")
     cut, f_cut = run_markov(tmp_path, "cut", "--cut-for", "30")
     for claim in ("every visit published reached the monitor", "the cut robots lost, and only they",
