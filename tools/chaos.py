@@ -11,9 +11,9 @@ a monitor resumed its record and every robot answered its replay request), so ea
 
 An independent subscriber (this script's own node) records every visit the robots publish on
 ``/persmon/visits``.  At the end the script checks that each of them is in the monitor's ``visits.csv`` exactly
-once (a visit is its robot, vertex, arrival and departure: a robot changing plans may report its arrival at
-the switch twice, under both plan ids, and that is one visit), and that the monitor's latency table equals a
-recomputation from those visits (per vertex the largest
+once (a visit is its robot, vertex, arrival and departure), that a visit in visits.csv it did not hear is one a
+killed robot made just before its kill, and that the monitor's latency table equals a recomputation from those
+visits (per vertex the largest
 ``arrive - latest departure before it``).  Exit code 0 when both hold.
 
     .venv/bin/python tools/chaos.py --duration 20000 --robots 4 --speed 200 --out out/chaos
@@ -145,7 +145,10 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     inst = load_instance(default_instance_path())
     specs = patrol_nodes(robots=robots, algorithm="orienteering-greedy", speed=speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=500.0, pace="lockstep", window=window,
-                         viz=False, team_key_file=str(key.resolve()))
+                         viz=False, team_key_file=str(key.resolve()),
+                         # a robot's first visits wait for its readers: the monitor, the world and this subscriber
+                         # (a respawned robot would otherwise publish before the subscriber has matched it)
+                         robot_params={k: {"visit_readers": 3} for k in range(robots)})
     rng = random.Random(seed)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     listener = Listener()  # before the nodes: it hears every visit from the first
@@ -212,18 +215,27 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     missing = pub - rec
     extra = rec - pub
     twice = [k for k, c in rec.items() if c > 1]
-    exp = max_gaps(inst.ids, published)
+    # a visit in visits.csv the subscriber did not hear must be one a robot made just before it was killed (its
+    # last message reached the monitor, or went into a replay, and not the subscriber: DDS sends to each reader
+    # in turn); the latency table is then recomputed from the subscriber's visits and those
+    kills_of = {}
+    for k in kills:
+        if k["node"].startswith("persmon_robot_"):
+            kills_of.setdefault(int(k["node"].rsplit("_", 1)[1]), []).append(k["time"])
+    explained = all(any(0.0 <= t - a <= 2 * every[0] for t in kills_of.get(r, [])) for r, _, a, _ in extra)
+    exp = max_gaps(inst.ids, published + list(extra.elements()))
     got = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
     lat_bad = {v: (got.get(v), e) for v, e in exp.items()
                if (e is None) != (got.get(v) is None) or (e is not None and abs(got[v] - e) > 1e-6)}
     res = {"duration": duration, "robots": robots, "speed": speed, "seed": seed, "kills": kills,
            "restarts": restarts, "published": len(published), "recorded": len(rows),
            "distinct": len(pub), "published_repeats": repeats,
-           "missing": len(missing), "extra": len(extra), "twice": len(twice), "latency_mismatch": lat_bad,
+           "missing": len(missing), "extra": len(extra), "extra_explained": explained, "twice": len(twice),
+           "latency_mismatch": lat_bad,
            "plans": [p.get("plan_id") for p in summary.get("plans", [])], "record": summary.get("record"),
            "wall": time.monotonic() - t0, "code": code, "caught_up": caught, "missing_sample": sorted(missing)[:5],
            "extra_sample": sorted(extra)[:5]}
-    res["ok"] = code == 0 and not missing and not extra and not twice and not lat_bad and bool(published)
+    res["ok"] = code == 0 and not missing and explained and not twice and not lat_bad and bool(published)
     (out / "chaos.json").write_text(json.dumps(res, indent=1) + "\n")
     return res
 
