@@ -62,7 +62,9 @@ nav:
       - Authentication and hostile input: security.md
       - Message validity: message-validity.md
   - Reliability:
+      - Restarts, respawn, chaos: reliability.md
       - Fast clocks, lost robots and hosts: liveness.md
+      - Network partitions: netns-partitions.md
       - Network partitions (namespaces): netns-partitions.md
   - Recording and watching: recording.md
   - Benchmarks: benchmarks.md

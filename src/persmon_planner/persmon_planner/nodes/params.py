@@ -43,6 +43,7 @@ PARAMETERS: dict[str, str] = {
     "stop_mean": "mean halt duration in sim s (exponential)",
     "risk_runs": "Monte Carlo runs per inflation tried when planning with risk",
     "plan_file": "publish this plan (persmon plan output) instead of planning",
+    "state_file": "save every plan published here; a restarted planner republishes the plan in force from it",
     "params": "reactive plans: the strategy's parameters as a JSON object (e.g. start vertices)",
     # monitor
     "output_dir": "folder for visits.csv and summary.json ('' = none)",
@@ -60,6 +61,8 @@ PARAMETERS: dict[str, str] = {
     "interference_distance": "two robots closer than this (in the instance's x, y units) interfere, once per encounter",
     "interference_dt": "sim s between snapshots of robot positions for interferences "
                        "(0 = a quarter of the time to cover the distance)",
+    "dedup_window": "sim s: a robot's visits this close to its latest are recognised when repeated (replays, resumes)",
+    "replay_period": "wall s between replay requests until every robot of the plan has answered (0 = never)",
     "field_period": "recompute the idleness and interference metrics at most every this many wall s",
     # clock
     "pace": "free (speed x wall time) or lockstep (never more than window ahead of the slowest reporter)",
@@ -108,6 +111,8 @@ PARAMETERS: dict[str, str] = {
     "comm_delay": "sim s added before this robot acts on a peer's message",
     "comm_range": "hear another robot only within this distance of their positions (0 = unlimited)",
     "arrive_at_rest": "motion base, reactive plans: count an arrival only from odometry of a base at rest",
+    "replay_keep": "sim s of own visits kept for a monitor's replay request (0 = none)",
+    "rejoin": "started while the team runs: report no visit before the first /clock time heard (rejoin the schedule)",
     "pose_period": "wall s between poses on /robot_<k>/pose",
     "arrival_radius": "motion base: distance within which a vertex counts as reached",
     "initial_pose": "motion base: send the start vertex as initial pose (false leaves AMCL alone)",
