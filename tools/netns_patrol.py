@@ -105,8 +105,8 @@ def unavailable() -> str | None:
 class Net:
     """The bridge, namespaces and veth pairs (``setup``/``cleanup``)."""
 
-    def __init__(self, prefix: str, robots: int) -> None:
-        self.prefix, self.robots = prefix, robots
+    def __init__(self, prefix: str, robots: int, subnet: int | None = None) -> None:
+        self.prefix, self.robots, self.want = prefix, robots, subnet
         self.bridge = f"{prefix}br"
 
     def ns(self, k: int) -> str:
@@ -138,9 +138,11 @@ class Net:
         with open("/tmp/persmon-netns.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # choose and take the subnet in one step
             free = sorted(set(range(256)) - self._taken())
+            if self.want is not None and self.want not in free:
+                raise SystemExit(f"netns_patrol: --subnet {self.want}: 10.231.{self.want}.0/24 is in use")
             if not free:
                 raise SystemExit("netns_patrol: every 10.231.X.0/24 is in use")
-            self.subnet = free[0]
+            self.subnet = free[0] if self.want is None else self.want
             sh("ip", "link", "add", self.bridge, "type", "bridge")
             sh("ip", "addr", "add", f"{self.addr(None)}/24", "dev", self.bridge)
         sh("ip", "link", "set", self.bridge, "up")
@@ -354,7 +356,7 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
                          seed=a.seed, output_dir=str(out), report_period=10.0, distributed=True,
                          chain_search=a.chain_search, robot_params=rp, viz=False,
                          monitor_params={"replan": not a.no_replan})
-    net = Net(a.prefix, a.robots)
+    net = Net(a.prefix, a.robots, a.subnet)
     procs: list = []
     info: dict = {"cut_t": None, "restore_t": None, "converged_t": None}
     try:
@@ -504,6 +506,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
     ap.add_argument("--kind", default="walks", choices=["walks", "markov"], help="markov: --scenario partition")
+    ap.add_argument("--subnet", type=int, default=None, help="X of 10.231.X.0/24 (default: the first free one)")
     g = ap.add_argument_group("partition")
     g.add_argument("--cut-robots", default="", help="two robot ids, e.g. 2,3 (default: the last two; "
                                                     "'none': the clean run only)")
@@ -546,7 +549,7 @@ def main(argv: list[str] | None = None) -> int:
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,
                          output_dir=str(out), report_period=10.0,
                          monitor_params={"replan_window": a.replan_window}, viz=False)
-    net = Net(a.prefix, a.robots)
+    net = Net(a.prefix, a.robots, a.subnet)
     procs = []
     signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
     try:
