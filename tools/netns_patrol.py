@@ -453,7 +453,9 @@ def partition_main(a) -> int:
             for name, ok, detail in results:
                 print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}", flush=True)
             return 0 if all(ok for _, ok, _ in results) else 1
+    attempts = 0
     for _attempt in range(a.attempts):
+        attempts += 1
         # the robots start the ring when they get the plan, before the clock runs, and with every peer matched
         # in time it may converge then (in frozen time, token messages only): try again
         code, info = run_partition(a, inst, out / "partition", cut, clean=False)
@@ -476,7 +478,7 @@ def partition_main(a) -> int:
                         f"after the partition f = {f}, clean run f = {f_clean}"
                         + (f" ({(f - f_clean) / f_clean:+.2%})" if f is not None and f_clean else "")))
     summary = {"speed": a.speed, "robots": a.robots, "replan": not a.no_replan, "cut_robots": cut,
-               "cut_wall": a.cut_for, "duration": a.duration, **info,
+               "cut_wall": a.cut_for, "duration": a.duration, "attempts": attempts, **info,
                "f": f, "f_clean": f_clean, "events": ev, "plans": plans,
                "checks": [{"name": n, "ok": ok, "detail": d} for n, ok, d in results]}
     (out / "partition_result.json").write_text(json.dumps(summary, indent=1))
