@@ -361,12 +361,15 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
     info: dict = {"cut_t": None, "restore_t": None, "converged_t": None}
     try:
         net.setup()
+        # the clock with the others: it starts time once it hears every node, about when the robots get the
+        # plan and start the ring, so the ring has little frozen time to converge in before the cut can come
+        # (the robots hold their visits until their readers are matched)
         procs = start([s for s in specs if s.executable != "clock"], net, out)
+        procs += start([s for s in specs if s.executable == "clock"], net, out)
+        clock = procs[-1][1]
         if not wait_ready(out, specs, timeout=min(180.0, a.timeout)):
             print(f"netns_patrol: nodes did not come up across the namespaces (see {out / 'logs'})", flush=True)
             return 1, info
-        procs += start([s for s in specs if s.executable == "clock"], net, out)
-        clock = procs[-1][1]
         t0, state, cut_wall = time.monotonic(), "connected", 0.0
         while clock.poll() is None and time.monotonic() - t0 < a.timeout:
             t = _sim_time(out)
