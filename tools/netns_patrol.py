@@ -105,8 +105,8 @@ def unavailable() -> str | None:
 class Net:
     """The bridge, namespaces and veth pairs (``setup``/``cleanup``)."""
 
-    def __init__(self, prefix: str, robots: int) -> None:
-        self.prefix, self.robots = prefix, robots
+    def __init__(self, prefix: str, robots: int, subnet: int | None = None) -> None:
+        self.prefix, self.robots, self.want = prefix, robots, subnet
         self.bridge = f"{prefix}br"
 
     def ns(self, k: int) -> str:
@@ -138,9 +138,11 @@ class Net:
         with open("/tmp/persmon-netns.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # choose and take the subnet in one step
             free = sorted(set(range(256)) - self._taken())
+            if self.want is not None and self.want not in free:
+                raise SystemExit(f"netns_patrol: --subnet {self.want}: 10.231.{self.want}.0/24 is in use")
             if not free:
                 raise SystemExit("netns_patrol: every 10.231.X.0/24 is in use")
-            self.subnet = free[0]
+            self.subnet = free[0] if self.want is None else self.want
             sh("ip", "link", "add", self.bridge, "type", "bridge")
             sh("ip", "addr", "add", f"{self.addr(None)}/24", "dev", self.bridge)
         sh("ip", "link", "set", self.bridge, "up")
@@ -354,17 +356,20 @@ def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int,
                          seed=a.seed, output_dir=str(out), report_period=10.0, distributed=True,
                          chain_search=a.chain_search, robot_params=rp, viz=False,
                          monitor_params={"replan": not a.no_replan})
-    net = Net(a.prefix, a.robots)
+    net = Net(a.prefix, a.robots, a.subnet)
     procs: list = []
     info: dict = {"cut_t": None, "restore_t": None, "converged_t": None}
     try:
         net.setup()
+        # the clock with the others: it starts time once it hears every node, about when the robots get the
+        # plan and start the ring, so the ring has little frozen time to converge in before the cut can come
+        # (the robots hold their visits until their readers are matched)
         procs = start([s for s in specs if s.executable != "clock"], net, out)
+        procs += start([s for s in specs if s.executable == "clock"], net, out)
+        clock = procs[-1][1]
         if not wait_ready(out, specs, timeout=min(180.0, a.timeout)):
             print(f"netns_patrol: nodes did not come up across the namespaces (see {out / 'logs'})", flush=True)
             return 1, info
-        procs += start([s for s in specs if s.executable == "clock"], net, out)
-        clock = procs[-1][1]
         t0, state, cut_wall = time.monotonic(), "connected", 0.0
         while clock.poll() is None and time.monotonic() - t0 < a.timeout:
             t = _sim_time(out)
@@ -451,7 +456,9 @@ def partition_main(a) -> int:
             for name, ok, detail in results:
                 print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}", flush=True)
             return 0 if all(ok for _, ok, _ in results) else 1
+    attempts = 0
     for _attempt in range(a.attempts):
+        attempts += 1
         # the robots start the ring when they get the plan, before the clock runs, and with every peer matched
         # in time it may converge then (in frozen time, token messages only): try again
         code, info = run_partition(a, inst, out / "partition", cut, clean=False)
@@ -474,7 +481,7 @@ def partition_main(a) -> int:
                         f"after the partition f = {f}, clean run f = {f_clean}"
                         + (f" ({(f - f_clean) / f_clean:+.2%})" if f is not None and f_clean else "")))
     summary = {"speed": a.speed, "robots": a.robots, "replan": not a.no_replan, "cut_robots": cut,
-               "cut_wall": a.cut_for, "duration": a.duration, **info,
+               "cut_wall": a.cut_for, "duration": a.duration, "attempts": attempts, **info,
                "f": f, "f_clean": f_clean, "events": ev, "plans": plans,
                "checks": [{"name": n, "ok": ok, "detail": d} for n, ok, d in results]}
     (out / "partition_result.json").write_text(json.dumps(summary, indent=1))
@@ -504,6 +511,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replan-window", type=float, default=1.0, help="the monitor's replan_window (wall s)")
     ap.add_argument("--timeout", type=float, default=400.0, help="wall s")
     ap.add_argument("--kind", default="walks", choices=["walks", "markov"], help="markov: --scenario partition")
+    ap.add_argument("--subnet", type=int, default=None, help="X of 10.231.X.0/24 (default: the first free one)")
     g = ap.add_argument_group("partition")
     g.add_argument("--cut-robots", default="", help="two robot ids, e.g. 2,3 (default: the last two; "
                                                     "'none': the clean run only)")
@@ -546,7 +554,7 @@ def main(argv: list[str] | None = None) -> int:
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,
                          output_dir=str(out), report_period=10.0,
                          monitor_params={"replan_window": a.replan_window}, viz=False)
-    net = Net(a.prefix, a.robots)
+    net = Net(a.prefix, a.robots, a.subnet)
     procs = []
     signal.signal(signal.SIGTERM, _terminated)  # a timeout's SIGTERM still stops the nodes and removes the links
     try:
