@@ -140,3 +140,22 @@ def ros_domain(monkeypatch):
         yield dom
     finally:
         release_domain(fh)
+
+
+# ----------------------------------------------------------------------------- record_property under xdist
+def _plain(value):
+    """``value`` as plain JSON data: pytest-xdist serialises user properties with execnet, which refuses
+    numpy scalars (a numpy.float64 in one test's properties ended the whole parallel run)."""
+    import json
+
+    return json.loads(json.dumps(value, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+
+
+@pytest.fixture
+def record_property(request):
+    """pytest's ``record_property``, with the value converted to plain JSON data first."""
+
+    def record(name: str, value) -> None:
+        request.node.user_properties.append((name, _plain(value)))
+
+    return record

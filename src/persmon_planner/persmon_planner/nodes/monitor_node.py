@@ -45,6 +45,7 @@ from ..detections import DetectionLedger
 from ..instance import InstanceError, instance_from_dict
 from ..message_checks import check_robot, check_time
 from ..monitoring import LatencyTracker, expected_gaps
+from ..plans import plan_to_chains
 from ..stochastic.model import check_team_view
 from ..visit_log import VisitDedup, read_rows, same_plan, write_json_atomic
 from .common import (
@@ -301,6 +302,9 @@ class MonitorNode(MonitorInputs, DescribedNode):
         gaps = expected_gaps(inst, plan)
         if plan.kind != "markov":
             return gaps, None
+        if any(d is None for d in inst.durations):  # a chapter-5 game instance: no event model, no f to predict
+            plan_to_chains(inst, plan)  # the chains must still fit (MessageError naming the field)
+            return gaps, {}
         return gaps, ms.predicted_objective(inst, plan)
 
     def on_status(self, st: Status) -> None:
