@@ -140,3 +140,20 @@ def ros_domain(monkeypatch):
         yield dom
     finally:
         release_domain(fh)
+
+
+# ----------------------------------------------------------------------------- pytest-xdist reports
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """``record_property`` values as plain Python: a worker sends its reports to the controller with
+    execnet, which cannot serialise numpy scalars (one numpy.float64 ended a whole parallel run with an
+    INTERNALERROR and left a third of the tests unrun)."""
+    outcome = yield
+    rep = outcome.get_result()
+
+    def plain(v):
+        if isinstance(v, (list, tuple)):
+            return type(v)(plain(x) for x in v)
+        return v.item() if hasattr(v, "item") and not isinstance(v, (str, bytes)) else v
+
+    rep.user_properties = [(k, plain(v)) for k, v in rep.user_properties]

@@ -221,9 +221,10 @@ def test_f2_f3_match_simulated_adversary(m, kind, record_property):
         assert c["z_f3_lo"] >= -Z and c["z_f3_hi"] >= -Z, (s, c["f3"])
         if m == 1 or kind == "fixed":  # the product form is exact there (module docstring of objective)
             np.testing.assert_allclose(old, miss, atol=1e-12)
-    record_property("max_abs_z", max(max(abs(c["z_f2"]), -c["lo"].min(), -c["hi"].min(),
-                                         np.abs(c["state_z"]).max()) for _, c, _ in rows))
-    record_property("z_old_f2", [round(z, 1) for _, _, z in rows])
+    # plain floats: pytest-xdist sends the properties to the controller and cannot serialise numpy's
+    record_property("max_abs_z", float(max(max(abs(c["z_f2"]), -c["lo"].min(), -c["hi"].min(),
+                                               np.abs(c["state_z"]).max()) for _, c, _ in rows)))
+    record_property("z_old_f2", [round(float(z), 1) for _, _, z in rows])
     if m >= 2 and kind != "fixed":
         assert max(z for _, _, z in rows) > 2 * Z, [z for _, _, z in rows]  # eq. 4.17 as printed is caught
 
