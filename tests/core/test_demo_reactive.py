@@ -27,6 +27,11 @@ import pytest
 from persmon_planner.instance import load_instance
 from persmon_planner.strategies import REACTIVE_ALGORITHMS
 
+# one worker runs this module: its module-scoped fixture (a demo run or a team of nodes) is built once, not
+# once per pytest-xdist worker
+pytestmark = pytest.mark.xdist_group("test_demo_reactive")
+
+
 
 def demo(out: Path, graph: Path, *extra: str, timeout: float = 300) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).parent / "persmon"

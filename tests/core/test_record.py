@@ -18,6 +18,11 @@ import yaml
 from persmon_planner.instance import load_instance
 from persmon_planner.scenario import default_instance_path
 
+# one worker runs this module: its module-scoped fixture (a demo run or a team of nodes) is built once, not
+# once per pytest-xdist worker
+pytestmark = pytest.mark.xdist_group("test_record")
+
+
 EXE = Path(sys.executable).parent / "persmon"
 QOS_FIELDS = {"history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
               "liveliness_lease_duration", "avoid_ros_namespace_conventions"}

@@ -41,6 +41,11 @@ from persmon_planner.plans import plan_to_chains
 from persmon_robot.attacker_node import AttackerNode
 from persmon_robot.robot_node import RobotNode
 
+# one worker runs this module: its module-scoped fixture (a demo run or a team of nodes) is built once, not
+# once per pytest-xdist worker
+pytestmark = pytest.mark.xdist_group("test_hostile_input")
+
+
 SETTINGS = settings(max_examples=30, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.function_scoped_fixture])
@@ -328,10 +333,12 @@ def test_every_subscription_survives_any_document(team, who, topic):
     # the node still does its job with valid input afterwards
     feed_and_check(node, topics.INSTANCE, json.dumps(team.instance_doc)) if who != "planner" else None
     if who == "monitor":
-        n = len(node.tracker)  # a visit it has not seen (a repeat is recognised and not counted twice)
+        # a visit it has not seen (a repeat is recognised and not counted twice); visits held until the record
+        # opens (instance and plan in hand, docs/reliability.md) are recorded first when it does
+        n = len(node.tracker) + len(node.early)
         fresh = dict(team.visit_doc, arrive=1000.0 + n, depart=1001.0 + n)
         assert feed_and_check(node, topics.VISITS, json.dumps(fresh)) == "accepted"
-        assert len(node.tracker) == n + 1 and node.tracker.vertex[-1] == 1
+        assert len(node.tracker) == n + 1 and node.tracker.vertex[-1] == 1 and not node.early
     elif who == "robot":
         doc = dict(team.plan_doc, plan_id=10_000 + len(outcomes))
         assert feed_and_check(node, topics.PLAN, json.dumps(doc)) == "accepted"
