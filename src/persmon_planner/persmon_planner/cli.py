@@ -252,6 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_demo_args(de)
     de.set_defaults(func=cmd_demo)
 
+    from .experiment import add_parser as add_experiment
+
+    add_experiment(sub)
+
     from .runs import add_parsers as add_run_parsers
 
     add_run_parsers(sub)  # evaluate-bag, export

@@ -52,6 +52,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--change-duration", type=float, default=1.0, metavar="F",
                    help="with --change-at: event-duration factor")
     p.add_argument("--robots", type=int, default=0, help="robots (default: fewest meeting every r(v))")
+    p.add_argument("--seed", type=int, default=0,
+                   help="the planner's seed; robot k's (Markov sampling) and its base's (noise) are seed x 100 + k")
     p.add_argument("--duration", type=float, default=0.0,
                    help="simulated seconds (default: 3 x the time each vertex's visit pattern takes to repeat, >= 600)")
     p.add_argument("--speed", type=_speed, default=60.0,
@@ -83,6 +85,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="base simulator: kinematic (the exact noise model, one process per robot) or irsim "
                         "(ir-sim: turning, acceleration, robots steering around each other; one process, "
                         "needs pip install ir-sim; at most ~30x real time)")
+    b.add_argument("--arrival-radius", type=float, default=0.5, metavar="D",
+                   help="base: a vertex counts as reached within this distance (a tiny one: the exact arrival)")
     b.add_argument("--risk", type=float, default=0.0, metavar="EPS",
                    help="plan for violation probability <= EPS at every vertex under the noise above")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
@@ -154,7 +158,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     algorithm = args.algorithm or "regions"
     duration = args.duration or 4000.0
     out = Path(args.out)
-    specs = patrol_nodes(robots=robots, instance=inst_path, kind="markov", algorithm=algorithm,
+    specs = patrol_nodes(robots=robots, instance=inst_path, kind="markov", algorithm=algorithm, seed=args.seed,
                          objective=args.objective, speed=args.speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
@@ -364,12 +368,13 @@ def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean,
                    "engine": args.engine}
-    specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
+    specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed, seed=args.seed,
                          stop_at=duration, output_dir=str(out.resolve()),
                          report_period=duration / (100 if args.lose_robot is not None else 20), **pace_args(args),
                          motion=args.motion, base_params=base_params, planner_params=planner_params,
                          # a base silent for 2 wall s counts as stalled, however fast the clock runs
-                         robot_params={k: {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0))}
+                         robot_params={k: {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0)),
+                                           "arrival_radius": float(args.arrival_radius)}
                                        for k in range(robots)}
                          if args.motion == "base" else None, team_key_file=_key_path(args),
                          record=prepare_record(args, out), viz=want_viz(args))

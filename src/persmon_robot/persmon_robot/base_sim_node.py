@@ -54,7 +54,7 @@ from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import Status, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
-from persmon_planner.latency.robustness import NoiseModel
+from persmon_planner.latency.robustness import NoiseModel, base_traversal
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
 
 from .base_motion import set_stamp, stamp_s, yaw_quaternion
@@ -282,19 +282,9 @@ class BaseSimNode(Node):
         self.advance(t)  # a back-dated move may be over already: report the arrival without waiting a tick
 
     def _moving(self, length: float) -> tuple[float, list[tuple[float, float]]]:
-        """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model)."""
-        nm = self.noise
-        move = length / self.max_speed
-        if nm.speed_cv > 0 and move > 0:
-            mu, sigma = nm.lognormal
-            move *= float(self.rng.lognormal(mu, sigma))
-        stops: list[tuple[float, float]] = []
-        if nm.stop_rate > 0 and nm.stop_mean > 0:
-            at = float(self.rng.exponential(1 / nm.stop_rate))
-            while at < move:
-                stops.append((at, float(self.rng.exponential(nm.stop_mean))))
-                at += float(self.rng.exponential(1 / nm.stop_rate))
-        return move, stops
+        """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model,
+        drawn by ``latency.robustness.base_traversal``, which the experiment's sim engine shares)."""
+        return base_traversal(self.noise, self.rng, length, self.max_speed)
 
     # ------------------------------------------------------------------ odometry
     def publish_odom(self, t: float, pos: np.ndarray | None = None, speed: float = 0.0) -> None:

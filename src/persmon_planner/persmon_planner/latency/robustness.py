@@ -78,6 +78,28 @@ class NoiseModel:
         return move
 
 
+def base_traversal(noise: NoiseModel, rng: np.random.Generator, length: float,
+                   max_speed: float = 1.0) -> tuple[float, list[tuple[float, float]]]:
+    """One goal of a simulated base (``persmon_robot base_sim``, ``engine:=kinematic``), drawn from
+    ``rng`` in the base's order: ``(moving time, halts)`` for a nominal ``length``, the moving time
+    ``length X / max_speed`` (X log-normal, one draw when ``speed_cv > 0``) and the halts
+    ``[(moving time at which it halts, duration)]`` of the Poisson process (exponential gaps and
+    durations, drawn in turn).  The experiment's sim engine draws the same stream, so a seeded base
+    and the sim agree visit for visit; :meth:`NoiseModel.traversal` is the vectorised Monte Carlo
+    of the same law (other draws, same distribution)."""
+    move = length / max_speed
+    if noise.speed_cv > 0 and move > 0:
+        mu, sigma = noise.lognormal
+        move *= float(rng.lognormal(mu, sigma))
+    stops: list[tuple[float, float]] = []
+    if noise.stop_rate > 0 and noise.stop_mean > 0:
+        at = float(rng.exponential(1 / noise.stop_rate))
+        while at < move:
+            stops.append((at, float(rng.exponential(noise.stop_mean))))
+            at += float(rng.exponential(1 / noise.stop_rate))
+    return move, stops
+
+
 @dataclass
 class RobotStream:
     """A robot's planned items from time 0: item 0 is the hold it is in at time 0 (``visit0``) or a
