@@ -52,6 +52,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--change-duration", type=float, default=1.0, metavar="F",
                    help="with --change-at: event-duration factor")
     p.add_argument("--robots", type=int, default=0, help="robots (default: fewest meeting every r(v))")
+    p.add_argument("--plan", default="", metavar="FILE",
+                   help="walks: publish this plan (JSON of persmon plan latency) first instead of planning")
     p.add_argument("--seed", type=int, default=0,
                    help="the planner's seed; robot k's (Markov sampling) and its base's (noise) are seed x 100 + k")
     p.add_argument("--duration", type=float, default=0.0,
@@ -342,7 +344,20 @@ def run_demo(args: argparse.Namespace) -> int:
     noise = NoiseModel(args.speed_cv, args.stop_rate, args.stop_mean)
     planner_params = {}
     out = Path(args.out)
-    if args.risk:
+    if args.plan:
+        plan_path = Path(args.plan).resolve()
+        if not plan_path.is_file():
+            raise ValueError(f"--plan: {args.plan!r}: no such file")
+        given = Plan.from_json(plan_path.read_text())
+        if given.kind != "walks":
+            raise ValueError(f"--plan: a walk plan is needed, got kind {given.kind!r}")
+        pre_walks = list(plan_to_walks(inst, given).values())
+        robots = len(pre_walks)
+        planner_params = {"plan_file": str(plan_path)}
+        if args.risk:  # re-plans after a loss keep the noise model
+            planner_params.update(risk=float(args.risk), speed_cv=noise.speed_cv, stop_rate=noise.stop_rate,
+                                  stop_mean=noise.stop_mean)
+    elif args.risk:
         from .plans import walks_to_plan
 
         rp = plan_latency_robust(inst, args.algorithm, noise, args.risk, robots=args.robots or None, seed=0)

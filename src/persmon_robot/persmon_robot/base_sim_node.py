@@ -19,6 +19,9 @@ base at rest since before a goal's stamp starts at the stamp (the robot node sta
 the departure it decided, which at high simulation speed can be a tick in the past); otherwise at
 once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival.
 
+A goal that comes before the instance (the latched topics are not ordered with each other) waits
+for it: on a Euclidean length instead of the graph's, the first move took the wrong time.
+
 An initial pose stamped at or before the latest goal's stamp is stale (sent before that goal,
 delivered after it: the two topics are not ordered with each other) and ignored with a warning.
 
@@ -148,6 +151,7 @@ class BaseSimNode(Node):
         self.last_pub = -math.inf
         self.last_goal = -math.inf  # stamp of the latest accepted goal (an initial pose stamped before it is stale)
         self.goals = 0
+        self.pending_goal: PoseStamped | None = None  # a goal that came before the instance
         self.rejected = 0
         self.box: tuple[np.ndarray, np.ndarray] | None = None
         self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
@@ -176,6 +180,9 @@ class BaseSimNode(Node):
         self.box = (lo - margin, hi + margin)
         if self.fleet is not None:
             self.fleet.on_instance(self.inst)
+        elif self.pending_goal is not None:
+            goal, self.pending_goal = self.pending_goal, None
+            self.on_goal(goal)
 
     def vertex_at(self, p: np.ndarray) -> int | None:
         if self.xy is None:
@@ -253,6 +260,9 @@ class BaseSimNode(Node):
         self.publish_odom(t)
 
     def on_goal(self, msg: PoseStamped) -> None:
+        if self.inst is None:  # its nominal length needs the graph: start it when the instance comes
+            self.pending_goal = msg  # (its stamp back-dates the start, so nothing is lost)
+            return
         t = now_s(self)
         p = msg.pose.position
         why = self.goal_problem(msg)

@@ -196,6 +196,21 @@ def cell_id(params: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
+def plan_key(params: dict[str, Any]) -> str:
+    """Id of a walk cell's first plan: what the planner sees (map, graph options, algorithm, robots,
+    seed, and the noise with ``risk``).  Cells differing only in what happens after planning (engine,
+    duration, attrition, motion without risk) share it, so they run the same plan."""
+    keys = ["map", "graph_latency", "graph_weight", "graph_side", "algorithm", "robots", "seed", "risk"]
+    if params.get("risk"):
+        keys += ["speed_cv", "stop_rate", "stop_mean"]
+    doc = {k: params.get(k) for k in keys}
+    doc["map"] = [Path(doc["map"]).name, _file_hash(doc["map"])]
+    if doc.get("graph_side"):
+        doc["graph_side"] = [Path(doc["graph_side"]).name, _file_hash(doc["graph_side"])]
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
 @dataclass(frozen=True)
 class Config:
     """A validated config: swept values per key, and the run options."""
@@ -263,8 +278,6 @@ def _check_cell(c: Cell) -> None:
         raise ValueError("stop_rate/stop_mean: give both (halts need a rate and a mean duration)")
     if kind == "markov" and c["motion"] == "base":
         raise ValueError(f"motion: base drives walk and reactive plans, not Markov ({c['algorithm']!r})")
-    if kind == "walks" and (c["comm_loss"] or c["comm_delay"] or c["comm_range"]):
-        raise ValueError(f"comm_loss/comm_delay/comm_range: for reactive strategies, not {c['algorithm']!r}")
     if c["risk"] and c["motion"] != "base":
         raise ValueError("risk: needs motion: base and a noise (speed_cv)")
     if any(t >= c["duration"] for t in c["attrition"]):

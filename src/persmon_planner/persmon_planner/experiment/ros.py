@@ -1,7 +1,9 @@
 """``--engine ros``: one cell as ``persmon demo`` runs it (nodes as processes, lockstep clock at full
 speed, its own ``ROS_DOMAIN_ID``), the fidelity reference of the sim engine.
 
-The map is written as an instance file with the cell's ``graph_*`` options applied, the demo runs
+The map is written as an instance file with the cell's ``graph_*`` options applied; a walk plan is
+made as the sim engine makes it and given to the demo (``--plan``: the planners' TSP runs for a
+wall-clock budget, so two processes may find different tours of the same length); the demo runs
 with ``--seed`` (planner seed, robot and base seeds ``seed * 100 + k``, as the sim engine uses), and
 the run's ``visits.csv`` is read back and measured by the same code as the sim engine's visits
 (``experiment.metrics``); ``robots_lost`` / ``replans`` come from the monitor's status events,
@@ -70,9 +72,10 @@ def stop_all(wait: float = 30.0) -> None:
             p.kill()
 
 
-def demo_args(cell: Cell, inst_file: str, out: str) -> list[str]:
+def demo_args(cell: Cell, inst_file: str, out: str, plan_file: str = "") -> list[str]:
     kind = cell.kind
-    a = ["demo", "--instance", inst_file, "--algorithm", cell["algorithm"], "--robots", str(cell["robots"]),
+    a = ["demo", "--instance", inst_file] + (["--plan", plan_file] if plan_file else [])
+    a += ["--algorithm", cell["algorithm"], "--robots", str(cell["robots"]),
          "--duration", f"{cell['duration']:g}", "--speed", "max", "--pace", "lockstep", "--out", out,
          "--seed", str(cell["seed"]), "--drain-timeout", "30"]
     if kind in ("markov", "reactive"):
@@ -82,7 +85,7 @@ def demo_args(cell: Cell, inst_file: str, out: str) -> list[str]:
               "--stop-mean", f"{cell['stop_mean']:g}", "--arrival-radius", "1e-6"]
         if cell["risk"]:
             a += ["--risk", f"{cell['risk']:g}"]
-    if kind == "reactive":
+    if kind == "reactive" or cell["comm_loss"] or cell["comm_delay"] or cell["comm_range"]:
         a += ["--comm-loss", f"{cell['comm_loss']:g}", "--comm-delay", f"{cell['comm_delay']:g}",
               "--comm-range", f"{cell['comm_range']:g}"]
     if cell["attrition"]:
@@ -90,7 +93,8 @@ def demo_args(cell: Cell, inst_file: str, out: str) -> list[str]:
     return a
 
 
-def run_cell_ros(inst, cell: Cell, *, workdir: str, timeout: float = 0.0, domain: int = 0) -> Run:
+def run_cell_ros(inst, cell: Cell, *, workdir: str, timeout: float = 0.0, domain: int = 0,
+                 plan: str | None = None) -> Run:
     from ..instance import instance_to_dict
     from .runner import full_id
 
@@ -98,10 +102,17 @@ def run_cell_ros(inst, cell: Cell, *, workdir: str, timeout: float = 0.0, domain
     d.mkdir(parents=True, exist_ok=True)
     inst_file = d / "instance.json"
     inst_file.write_text(json.dumps(instance_to_dict(inst)))
+    plan_file = ""
+    if cell.kind == "walks":  # the sim engine's plan (a TSP with a time budget is not the same twice)
+        from .sim import walk_plan
+
+        plan_file = str(d / "plan.json")
+        plan = walk_plan(inst, cell, plan).to_json()
+        Path(plan_file).write_text(plan)
     env = dict(os.environ)
     if domain:
         env["ROS_DOMAIN_ID"] = str(domain)
-    cmd = [sys.executable, "-m", "persmon_planner.cli"] + demo_args(cell, str(inst_file), str(d))
+    cmd = [sys.executable, "-m", "persmon_planner.cli"] + demo_args(cell, str(inst_file), str(d), plan_file)
     wall = timeout if timeout > 0 else 120.0 + 2.0 * cell["robots"] + cell["duration"] / 50.0
     with open(d / "demo.log", "w") as log:
         p = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
@@ -122,7 +133,9 @@ def run_cell_ros(inst, cell: Cell, *, workdir: str, timeout: float = 0.0, domain
     if code != 0:
         tail = (d / "demo.log").read_text().strip().splitlines()[-1:] or [""]
         raise RuntimeError(f"persmon demo exited with {code}: {tail[0][:200]}")
-    return read_run(inst, d)
+    run = read_run(inst, d)
+    run.plan = plan if plan_file else None
+    return run
 
 
 def read_run(inst, d: Path) -> Run:

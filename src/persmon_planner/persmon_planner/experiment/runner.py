@@ -58,15 +58,16 @@ def _visits_csv(inst, v, a, d, r) -> str:
 
 
 def run_one(params: tuple, engine: str, timeout: float = 0.0, save_visits: bool = False,
-            workdir: str = "", domain: int = 0) -> dict[str, Any]:
-    """Run one cell; returns ``{"row", "summary", "visits"}`` (never raises for a failed run: the row
-    says ``failed`` or ``timeout`` with the reason)."""
+            workdir: str = "", domain: int = 0, plan: str | None = None) -> dict[str, Any]:
+    """Run one cell (``plan``: its walk plan's JSON, if one was made for its plan key); returns
+    ``{"row", "summary", "visits", "plan"}`` (never raises for a failed run: the row says
+    ``failed`` or ``timeout`` with the reason)."""
     cell = Cell(tuple(params))
     cid = full_id(cell, engine)
     row: dict[str, Any] = {"cell": cid, **cell.row(), "engine": engine, "status": "ok", "reason": "",
                            **{k: None for k in METRICS}}
     summary: dict[str, Any] = {"cell": cid, "engine": engine, "parameters": cell.row()}
-    visits = None
+    visits = new_plan = None
     t0 = time.perf_counter()
     old = None
     try:
@@ -79,11 +80,12 @@ def run_one(params: tuple, engine: str, timeout: float = 0.0, save_visits: bool 
                     raise CellTimeout(f"over {timeout:g} wall s")
                 old = signal.signal(signal.SIGALRM, _alarm)
                 signal.setitimer(signal.ITIMER_REAL, timeout)
-            run = run_cell(inst, cell)
+            run = run_cell(inst, cell, plan)
         else:
             from .ros import run_cell_ros
 
-            run = run_cell_ros(inst, cell, workdir=workdir, timeout=timeout, domain=domain)
+            run = run_cell_ros(inst, cell, workdir=workdir, timeout=timeout, domain=domain, plan=plan)
+        new_plan = run.plan
         from .metrics import metrics
 
         v, a, d, r = run.arrays()
@@ -106,7 +108,7 @@ def run_one(params: tuple, engine: str, timeout: float = 0.0, save_visits: bool 
             signal.signal(signal.SIGALRM, old)
     row["wall_s"] = round(time.perf_counter() - t0, 4)
     summary.update(status=row["status"], reason=row["reason"], wall_s=row["wall_s"])
-    return {"row": row, "summary": summary, "visits": visits}
+    return {"row": row, "summary": summary, "visits": visits, "plan": new_plan, "params": params}
 
 
 def _fmt_s(s: float) -> str:
@@ -156,8 +158,23 @@ def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the sweep's process handles Ctrl-C for everyone
 
 
+def _plan_path(out: Path, params: tuple) -> Path | None:
+    from .config import plan_key
+
+    cell = Cell(tuple(params))
+    return out / "plans" / f"{plan_key(cell.as_dict())}.json" if cell.kind == "walks" else None
+
+
+def _given_plan(out: Path, params: tuple) -> str | None:
+    p = _plan_path(out, params)
+    return p.read_text() if p is not None and p.is_file() else None
+
+
 def _record(store: ResultStore, res: dict[str, Any]) -> None:
     row = res["row"]
+    p = _plan_path(store.out, res["params"])
+    if res.get("plan") and p is not None and not p.exists():
+        atomic_write(p, res["plan"])
     d = store.out / "runs" / row["cell"]
     atomic_write(d / "summary.json", json.dumps(res["summary"], indent=1, default=float) + "\n")
     if res.get("visits"):
@@ -175,6 +192,7 @@ def run_sweep(cfg: Config, out: str | Path, *, engine: str = "sim", jobs: int | 
     counts = {"cells": len(cells), "skipped": len(cells) - len(todo), "ok": 0, "failed": 0, "interrupted": False}
     jobs = max(1, int(jobs or os.cpu_count() or 1))
     args = [(c.params, engine) for c in todo]
+    plans = {c.params: _given_plan(store.out, c.params) for c in todo}
     kw = {"timeout": cfg.timeout, "save_visits": cfg.save_visits}
 
     def done(res: dict[str, Any]) -> None:
@@ -190,14 +208,14 @@ def run_sweep(cfg: Config, out: str | Path, *, engine: str = "sim", jobs: int | 
         if not todo:
             pass
         elif scheduler:
-            _run_dask(scheduler, args, kw, done)
+            _run_dask(scheduler, args, kw, plans, done)
         elif engine == "ros":
-            _run_ros_threads(args, kw, jobs, store.out, done)
+            _run_ros_threads(args, kw, jobs, store.out, plans, done)
         elif jobs == 1:
             for p, e in args:
-                done(run_one(p, e, **kw))
+                done(run_one(p, e, plan=plans[p], **kw))
         else:
-            _run_pool(args, kw, jobs, done)
+            _run_pool(args, kw, jobs, plans, done)
     except KeyboardInterrupt:
         counts["interrupted"] = True
     finally:
@@ -207,12 +225,12 @@ def run_sweep(cfg: Config, out: str | Path, *, engine: str = "sim", jobs: int | 
     return counts
 
 
-def _run_pool(args, kw, jobs: int, done) -> None:
+def _run_pool(args, kw, jobs: int, plans, done) -> None:
     import multiprocessing as mp
 
     ex = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork"), initializer=_worker_init)
     try:
-        futs = [ex.submit(run_one, p, e, **kw) for p, e in args]
+        futs = [ex.submit(run_one, p, e, plan=plans[p], **kw) for p, e in args]
         for f in cf.as_completed(futs):
             done(f.result())
     except KeyboardInterrupt:
@@ -226,7 +244,7 @@ def _run_pool(args, kw, jobs: int, done) -> None:
     ex.shutdown()
 
 
-def _run_ros_threads(args, kw, jobs: int, out: Path, done) -> None:
+def _run_ros_threads(args, kw, jobs: int, out: Path, plans, done) -> None:
     """The ros engine: each run is a ``persmon demo`` subprocess (its own ROS domain per slot)."""
     from .ros import domains, stop_all
 
@@ -238,7 +256,7 @@ def _run_ros_threads(args, kw, jobs: int, out: Path, done) -> None:
         with lock:
             dom = free.pop()
         try:
-            return run_one(p, e, workdir=str(out / "work"), domain=dom, **kw)
+            return run_one(p, e, workdir=str(out / "work"), domain=dom, plan=plans[p], **kw)
         finally:
             with lock:
                 free.append(dom)
@@ -255,7 +273,7 @@ def _run_ros_threads(args, kw, jobs: int, out: Path, done) -> None:
     ex.shutdown()
 
 
-def _run_dask(address: str, args, kw, done) -> None:
+def _run_dask(address: str, args, kw, plans, done) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -265,7 +283,7 @@ def _run_dask(address: str, args, kw, done) -> None:
         raise ValueError(f"--scheduler: expected an address such as tcp://host:8786, got {address!r}")
     client = Client(address, timeout="20s")
     try:
-        futs = [client.submit(run_one, p, e, pure=False, **kw) for p, e in args]
+        futs = [client.submit(run_one, p, e, pure=False, plan=plans[p], **kw) for p, e in args]
         try:
             for f in as_completed(futs):
                 done(f.result())

@@ -50,6 +50,7 @@ class Run:
     reward: float | None = None
     f: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    plan: str | None = None  # a walk cell's first plan (JSON), kept by the sweep for its plan key
 
     def add(self, v: int, a: float, d: float, r: int) -> None:
         self.vertex.append(int(v))
@@ -69,9 +70,17 @@ def noise_of(cell: Cell):
     return NoiseModel(cell["speed_cv"], cell["stop_rate"], cell["stop_mean"])
 
 
-def walk_plan(inst: Instance, cell: Cell):
-    """The first plan the planner node publishes for a walk cell (``persmon demo`` with ``--seed``)."""
+def walk_plan(inst: Instance, cell: Cell, given: str | None = None):
+    """The first plan the planner node publishes for a walk cell (``persmon demo`` with ``--seed``);
+    ``given``: the plan's JSON made earlier for the same :func:`config.plan_key` (the sweep keeps
+    them in ``DIR/plans``: the TSP behind several planners runs for a wall-clock budget, so planning
+    twice may give another tour of the same length)."""
+    from persmon_msgs_json import Plan
+
     from ..plans import walks_to_plan
+
+    if given:
+        return Plan.from_json(given)
 
     alg, robots, seed = cell["algorithm"], int(cell["robots"]), int(cell["seed"])
     if cell["risk"]:
@@ -86,10 +95,10 @@ def walk_plan(inst: Instance, cell: Cell):
     return walks_to_plan(inst, walks, info={"algorithm": alg}, plan_id=0, start_time=0.0)
 
 
-def run_cell(inst: Instance, cell: Cell) -> Run:
+def run_cell(inst: Instance, cell: Cell, plan: str | None = None) -> Run:
     kind = cell.kind
     if kind == "walks":
-        return run_walks(inst, cell)
+        return run_walks(inst, cell, plan)
     if kind == "markov":
         return run_markov(inst, cell)
     return run_reactive(inst, cell)
@@ -140,7 +149,7 @@ class _Base:
         return k.observe(t_arr, 0.0)
 
 
-def run_walks(inst: Instance, cell: Cell) -> Run:
+def run_walks(inst: Instance, cell: Cell, given: str | None = None) -> Run:
     from persmon_robot.motion import JoinedMotion, WalkMotion
 
     from ..latency.planners import plan_latency
@@ -148,9 +157,9 @@ def run_walks(inst: Instance, cell: Cell) -> Run:
     from ..plans import plan_to_walks, walks_to_plan
 
     T = float(cell["duration"])
-    plan = walk_plan(inst, cell)
+    plan = walk_plan(inst, cell, given)
     walks = plan_to_walks(inst, plan)
-    run = Run(info={"robots_planned": len(walks)})
+    run = Run(info={"robots_planned": len(walks)}, plan=plan.to_json())
     seed = int(cell["seed"])
     base = cell["motion"] == "base"
     noise = noise_of(cell)
