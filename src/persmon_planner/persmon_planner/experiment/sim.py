@@ -305,7 +305,8 @@ def run_reactive(inst: Instance, cell: Cell) -> Run:
     xy = inst.xy
     L = inst.length_matrix
     starts = spread_starts(inst, robots, seed)
-    strat = {k: make_strategy(cell["algorithm"], inst, k, team, {}, np.random.default_rng(seed * 100 + k))
+    params = {"seed": seed, "start": [int(s) for s in starts]}
+    strat = {k: make_strategy(cell["algorithm"], inst, k, team, params, np.random.default_rng(seed * 100 + k))
              for k in team}
     brng = {k: np.random.default_rng(seed * 100 + k) for k in team}  # the bases' own streams
     comm = CommModel(cell["comm_loss"], cell["comm_delay"], cell["comm_range"], np.random.default_rng(seed + 104729))
