@@ -102,6 +102,9 @@ def run_cell_ros(inst, cell: Cell, *, workdir: str, timeout: float = 0.0, domain
     d.mkdir(parents=True, exist_ok=True)
     inst_file = d / "instance.json"
     inst_file.write_text(json.dumps(instance_to_dict(inst)))
+    if cell.kind == "reactive" and cell["seed"] != 0:  # demo_reactive does not pass --seed on yet
+        raise ValueError("seeds: the ros engine runs reactive cells at seed 0 only (persmon demo's reactive "
+                         "plans take no --seed yet)")
     plan_file = ""
     if cell.kind == "walks":  # the sim engine's plan (a TSP with a time budget is not the same twice)
         from .sim import walk_plan

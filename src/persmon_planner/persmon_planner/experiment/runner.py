@@ -191,8 +191,19 @@ def run_sweep(cfg: Config, out: str | Path, *, engine: str = "sim", jobs: int | 
     bar = SweepBar(len(cells), len(cells) - len(todo)) if progress else None
     counts = {"cells": len(cells), "skipped": len(cells) - len(todo), "ok": 0, "failed": 0, "interrupted": False}
     jobs = max(1, int(jobs or os.cpu_count() or 1))
-    args = [(c.params, engine) for c in todo]
-    plans = {c.params: _given_plan(store.out, c.params) for c in todo}
+    # walk cells sharing a plan key run one plan: the first of each key runs first, the rest after it
+    from .config import plan_key
+
+    seen: set[str] = set()
+    first, rest = [], []
+    for c in todo:
+        key = plan_key(c.as_dict()) if c.kind == "walks" else None
+        if key is None or (key not in seen and _given_plan(store.out, c.params) is None):
+            first.append(c)
+            if key is not None:
+                seen.add(key)
+        else:
+            rest.append(c)
     kw = {"timeout": cfg.timeout, "save_visits": cfg.save_visits}
 
     def done(res: dict[str, Any]) -> None:
@@ -205,17 +216,20 @@ def run_sweep(cfg: Config, out: str | Path, *, engine: str = "sim", jobs: int | 
     if bar:
         bar.draw(force=True)
     try:
-        if not todo:
-            pass
-        elif scheduler:
-            _run_dask(scheduler, args, kw, plans, done)
-        elif engine == "ros":
-            _run_ros_threads(args, kw, jobs, store.out, plans, done)
-        elif jobs == 1:
-            for p, e in args:
-                done(run_one(p, e, plan=plans[p], **kw))
-        else:
-            _run_pool(args, kw, jobs, plans, done)
+        for phase in (first, rest):
+            if not phase:
+                continue
+            args = [(c.params, engine) for c in phase]
+            plans = {c.params: _given_plan(store.out, c.params) for c in phase}
+            if scheduler:
+                _run_dask(scheduler, args, kw, plans, done)
+            elif engine == "ros":
+                _run_ros_threads(args, kw, jobs, store.out, plans, done)
+            elif jobs == 1:
+                for p, e in args:
+                    done(run_one(p, e, plan=plans[p], **kw))
+            else:
+                _run_pool(args, kw, jobs, plans, done)
     except KeyboardInterrupt:
         counts["interrupted"] = True
     finally:

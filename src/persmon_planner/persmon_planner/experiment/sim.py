@@ -292,29 +292,31 @@ def observed_reward(inst: Instance, run: Run, seed: int, T: float) -> float | No
 
 # ---------------------------------------------------------------------------------------------- reactive
 def run_reactive(inst: Instance, cell: Cell) -> Run:
-    """Reactive strategies: arrival events (time, robot) in a heap; messages to each robot in its own
-    heap, delivered (``on_message``) before its next decision; hpcc hears every visit at once."""
-    from ..strategies import make_strategy
-    from ..strategies.base import spread_starts
-    from ..strategies.comm import CommModel
+    """Reactive strategies: one ``reactive.ReactiveAgent`` per robot (strategy, comm model and inbox,
+    seeded as the robot node seeds them: robot seed ``seed * 100 + k``, plan 0), the planner's start
+    vertices (``spread_starts`` with the cell's seed), arrival events ``(time, robot)`` in a heap.
+    A message sent at an arrival is received by every other robot at once (``receive``: the receiver's
+    comm model drops it or queues it for ``time + comm_delay``) and delivered before the receiver's
+    next decision (``arrive``).  ``hpcc`` hears every visit at once (``visit_global``).  Attrition: the
+    lowest-id robot left stops; the others are told at that time (``team_change``; the robot node
+    learns it from the monitor's ``robot_lost``, a timeout later)."""
+    from ..reactive import ReactiveAgent
+    from ..strategies import spread_starts
 
     robots, seed, T = int(cell["robots"]), int(cell["seed"]), float(cell["duration"])
     team = list(range(robots))
     base = cell["motion"] == "base"
     noise = noise_of(cell)
-    xy = inst.xy
+    xy = _positions(inst)
     L = inst.length_matrix
-    starts = spread_starts(inst, robots, seed)
-    params = {"seed": seed, "start": [int(s) for s in starts]}
-    strat = {k: make_strategy(cell["algorithm"], inst, k, team, params, np.random.default_rng(seed * 100 + k))
-             for k in team}
-    brng = {k: np.random.default_rng(seed * 100 + k) for k in team}  # the bases' own streams
-    comm = CommModel(cell["comm_loss"], cell["comm_delay"], cell["comm_range"], np.random.default_rng(seed + 104729))
-    glob = any(getattr(s, "global_knowledge", False) for s in strat.values())
-    inbox: dict[int, list[tuple[float, int, Any]]] = {k: [] for k in team}
+    starts = [int(v) for v in spread_starts(inst, robots, seed)]
+    comm = {"comm_loss": cell["comm_loss"], "comm_delay": cell["comm_delay"], "comm_range": cell["comm_range"]}
+    agents = {k: ReactiveAgent(inst, k, team, cell["algorithm"], {"start": list(starts)}, seed=seed * 100 + k,
+                               plan_id=0, comm=comm) for k in team}
+    brng = {k: np.random.default_rng(seed * 100 + k) for k in team}  # the bases' own streams (base_sim)
+    glob = any(a.global_knowledge for a in agents.values())
     where: dict[int, tuple[int, int, float, float]] = {}  # robot -> (from, to, t_leave, t_arrive)
     events: list[tuple[float, int, int]] = []  # (time, robot, vertex)
-    seq = 0
     run = Run()
     alive = set(team)
     attr = list(cell["attrition"])
@@ -327,15 +329,10 @@ def run_reactive(inst: Instance, cell: Cell) -> Run:
         return (1 - f) * xy[u] + f * xy[w]
 
     def send(k: int, t: float) -> None:
-        nonlocal seq
-        for msg in strat[k].outbox():
-            for j in alive:
-                if j == k:
-                    continue
-                when = comm.deliver(msg, xy[where[k][1]], pos(j, t))
-                if when is not None:
-                    seq += 1
-                    heapq.heappush(inbox[j], (float(when), seq, msg))
+        for msg in agents[k].outbox():
+            for j in sorted(alive):
+                if j != k:
+                    agents[j].receive(msg, t, xy[where[k][1]], pos(j, t))
 
     def travel(k: int, u: int, w: int, t: float) -> float:
         length = float(L[u, w])
@@ -344,41 +341,38 @@ def run_reactive(inst: Instance, cell: Cell) -> Run:
 
             move, stops = base_traversal(noise, brng[k], length)
             return t + move + sum(d for _, d in stops)
-        return t + length
+        return t + max(length, 1e-9)
 
     for k in team:
-        v = int(starts[k])
-        where[k] = (v, v, 0.0, 0.0)
-        strat[k].start(v, 0.0)
-        heapq.heappush(events, (0.0, k, v))
+        where[k] = (starts[k], starts[k], 0.0, 0.0)
+        agents[k].start(starts[k], 0.0)
+        heapq.heappush(events, (0.0, k, starts[k]))
     while events:
         t, k, v = heapq.heappop(events)
         while attr and attr[0] <= t:  # attrition: the lowest-id robot left stops; the others go on
             ta = attr.pop(0)
-            gone = min(alive)
-            alive.discard(gone)
+            alive.discard(min(alive))
             run.robots_lost += 1
             for j in sorted(alive):
-                strat[j].on_team_change(sorted(alive), ta)
+                agents[j].team_change(sorted(alive), ta)
         if t >= T:
             break
         if k not in alive:
             continue
         run.add(v, t, t, k)
         if glob:
-            for j in alive:
-                if getattr(strat[j], "global_knowledge", False):
-                    strat[j].on_visit_global(k, v, t)
-        box = inbox[k]
-        while box and box[0][0] <= t:
-            when, _s, msg = heapq.heappop(box)
-            if msg.sender in alive or msg.time <= when:
-                strat[k].on_message(msg, when)
-        nxt = int(strat[k].on_arrival(v, t))
-        if nxt == v or not np.isfinite(L[v, nxt]):
-            raise ValueError(f"algorithm {cell['algorithm']!r}: robot {k} chose {nxt} from {v}, not a neighbour")
+            for j in sorted(alive):
+                agents[j].visit_global(k, v, t)
+        nxt = agents[k].arrive(v, t)
         t1 = travel(k, v, nxt, t)
         where[k] = (v, nxt, t, t1)
         send(k, t)
         heapq.heappush(events, (t1, k, nxt))
     return run
+
+
+def _positions(inst: Instance) -> np.ndarray:
+    """The vertex positions the robots and bases use (``persmon_robot.schedule.vertex_positions``)."""
+    from persmon_robot.schedule import vertex_positions
+
+    return vertex_positions(inst)[0]
