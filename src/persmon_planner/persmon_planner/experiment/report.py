@@ -94,6 +94,8 @@ def write_report(rows: list[dict[str, Any]], out: Path | str, title: str = "pers
 
 
 def plot_all(rows: list[dict[str, Any]], out: Path, keys: list[str]) -> list[Path]:
+    for old in [*out.glob("idleness.*.png"), *out.glob("box_idleness.*.png")]:  # a former report's plots
+        old.unlink()
     if not rows:
         return []
     import matplotlib

@@ -272,22 +272,18 @@ def run_markov(inst: Instance, cell: Cell) -> Run:
 
 
 def observed_reward(inst: Instance, run: Run, seed: int, T: float) -> float | None:
-    """Observed detection reward over ``[0, T]`` as a fraction of the events' reward (the estimate of
-    f): events of the instance's model (``stochastic.simulate.generate_events``, seeded) detected by
-    the visits (``detect_events``)."""
+    """The observed reward rate over ``[0, T]``, the estimate of f the monitor reports (``detections``
+    ``f_estimate``: phi of the detected events / (event rate x span), event rate 1 as the demo's):
+    events of the instance's model (``stochastic.simulate.generate_events``, seeded) detected by the
+    visits (``detect_events``: a visit within an event's duration)."""
     from ..stochastic.simulate import detect_events, generate_events
 
-    try:
-        ev = generate_events(inst, np.random.default_rng(seed + 7919), 0.0, T)
-    except Exception:  # an instance without event data: no reward
-        return None
-    times, verts, durs = ev[0], ev[1], ev[2]
+    times, verts, durs = generate_events(inst, np.random.default_rng([seed, 7919]), 0.0, T)
     if len(times) == 0:
         return None
     v, a, _d, _r = run.arrays()
-    det = detect_events(times, verts, durs, v, a)
-    w = inst.phi[verts] if hasattr(inst, "phi") else np.ones(len(verts))
-    return float(np.sum(w * det) / np.sum(w))
+    det, _dec = detect_events(times, verts, durs, [(v, a)])
+    return float(inst.phi[verts[det]].sum() / T)
 
 
 # ---------------------------------------------------------------------------------------------- reactive
