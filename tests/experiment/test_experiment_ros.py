@@ -54,7 +54,7 @@ def test_ros_sigint_resume_and_walks_identical_to_sim(maps, tmp_path):
     assert 1 <= len(first) <= 4 and (p.returncode == 130 or len(first) == 4), err
     again = sweep(cfg, out, "ros")
     assert again.returncode == 0, again.stderr
-    assert f"{len(first) + 4} already done" in again.stderr  # the 4 sim cells and the finished ros ones
+    assert f"{len(first)} already done" in again.stderr  # the finished ros cells (the sim ones are other cells)
     ros = [r for r in log_rows(out) if r["engine"] == "ros"]
     assert len(ros) == 4 and len({r["cell"] for r in ros}) == 4  # each cell exactly once
     assert ros[:len(first)] == first and all(r["status"] == "ok" for r in ros)

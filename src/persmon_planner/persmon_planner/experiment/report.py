@@ -133,8 +133,14 @@ def plot_all(rows: list[dict[str, Any]], out: Path, keys: list[str]) -> list[Pat
                 ax.grid(alpha=0.3)
             for j in range(len(maps), nrow * ncol):
                 axes[j // ncol][j % ncol].axis("off")
-            h, lab = axes[0][0].get_legend_handles_labels()
-            fig.legend(h, lab, loc="lower center", ncol=min(len(lab), 7), fontsize=7, frameon=False)
+            leg: dict[str, Any] = {}
+            for ax in axes.flat:  # every strategy once, whichever panel has it
+                for h, lab_ in zip(*ax.get_legend_handles_labels()):
+                    leg.setdefault(lab_, h)
+            lab = list(leg)
+            if lab:
+                fig.legend(list(leg.values()), lab, loc="lower center", ncol=min(len(lab), 7), fontsize=7,
+                           frameon=False)
             fig.suptitle(m + (f" ({var})" if var else ""), fontsize=10)
             fig.tight_layout(rect=(0, 0.04 + 0.02 * (len(lab) // 7), 1, 0.97))
             p = out / f"{_slug(m)}{suffix}.png"
@@ -168,7 +174,7 @@ def plot_all(rows: list[dict[str, Any]], out: Path, keys: list[str]) -> list[Pat
             for j in range(len(maps), nrow * ncol):
                 axes[j // ncol][j % ncol].axis("off")
             handles = [plt.Rectangle((0, 0), 1, 1, color=colors[a]) for a in algs]
-            fig.legend(handles, algs, loc="lower center", ncol=min(len(algs), 7), fontsize=7, frameon=False)
+            fig.legend(handles, algs, loc="lower center", ncol=max(1, min(len(algs), 7)), fontsize=7, frameon=False)
             fig.suptitle(f"{m} over seeds" + (f" ({var})" if var else ""), fontsize=10)
             fig.tight_layout(rect=(0, 0.04 + 0.02 * (len(algs) // 7), 1, 0.97))
             p = out / f"box_{_slug(m)}{suffix}.png"
