@@ -91,6 +91,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
                    help="base simulator: kinematic (the exact noise model, one process per robot) or irsim "
                         "(ir-sim: turning, acceleration, robots steering around each other; one process, "
                         "needs pip install ir-sim; at most ~30x real time)")
+    b.add_argument("--arrival-radius", type=float, default=0.5, metavar="D",
+                   help="base: a vertex counts as reached within this distance (a tiny one: the exact arrival)")
     b.add_argument("--risk", type=float, default=0.0, metavar="EPS",
                    help="plan for violation probability <= EPS at every vertex under the noise above")
     p.add_argument("--lose-robot", type=int, default=None, metavar="K",
@@ -121,8 +123,8 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     c.add_argument("--comm-range", type=float, default=0.0, metavar="D",
                    help="a robot hears another only within D map units (0: unlimited)")
     p.add_argument("--seed", type=int, default=0,
-                   help="reactive strategies: the start vertices' spread and every robot's tie-break and comm-loss "
-                        "streams (robot k: seed * 100 + k)")
+                   help="the planner's seed; robot k's streams (Markov sampling, reactive tie-breaks and comm loss) "
+                        "and its base's noise are seed x 100 + k; reactive: also the start vertices' spread")
     p.add_argument("--strategy-params", default="{}", metavar="JSON",
                    help="reactive strategies: their parameters, a JSON object (docs/strategies.md)")
     p.add_argument("--interference-distance", type=float, default=2.0, metavar="D",
@@ -225,7 +227,7 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     duration = args.duration or 4000.0
     att = attrition_params(args, robots, duration)
     out = Path(args.out)
-    specs = patrol_nodes(robots=robots, instance=inst_path, kind="markov", algorithm=algorithm,
+    specs = patrol_nodes(robots=robots, instance=inst_path, kind="markov", algorithm=algorithm, seed=args.seed,
                          objective=args.objective, speed=args.speed, stop_at=duration,
                          output_dir=str(out.resolve()), report_period=duration / 20,
                          distributed=args.distributed, chain_search=args.chain_search, event_rate=args.event_rate,
@@ -437,7 +439,21 @@ def run_demo(args: argparse.Namespace) -> int:
     noise = NoiseModel(args.speed_cv, args.stop_rate, args.stop_mean)
     planner_params = {}
     out = Path(args.out)
-    if args.risk:
+    if args.plan:
+        plan_path = Path(args.plan).resolve()
+        if not plan_path.is_file():
+            raise ValueError(f"--plan: {args.plan!r}: no such file")
+        given = Plan.from_json(plan_path.read_text())
+        if given.kind != "walks":
+            raise ValueError(f"--plan: a walk plan is needed, got kind {given.kind!r}")
+        pre_walks = list(plan_to_walks(inst, given).values())
+        robots = len(pre_walks)
+        planner_params = {"plan_file": str(plan_path)}
+        print(f"persmon demo: running the plan in {args.plan} ({robots} robots)", flush=True)
+        if args.risk:  # re-plans after a loss keep the noise model
+            planner_params.update(risk=float(args.risk), speed_cv=noise.speed_cv, stop_rate=noise.stop_rate,
+                                  stop_mean=noise.stop_mean)
+    elif args.risk:
         from .plans import walks_to_plan
 
         rp = plan_latency_robust(inst, args.algorithm, noise, args.risk, robots=args.robots or None, seed=0)
@@ -451,12 +467,6 @@ def run_demo(args: argparse.Namespace) -> int:
                           "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean}
         print(f"persmon demo: --risk {args.risk:g}: lengths inflated by {rp.inflation:g} for the plan, "
               f"{robots} robots ({rp.robots_nominal} for exact travel)", flush=True)
-    elif args.plan_file is not None:
-        from .plans import plan_to_walks as _walks
-
-        pre_walks, robots = list(_walks(inst, args.plan_file).values()), len(args.plan_file.robots)
-        planner_params = {"plan_file": str(Path(args.plan).resolve())}
-        print(f"persmon demo: running the plan in {args.plan} ({robots} robots)", flush=True)
     else:
         pre = plan_latency(inst, args.algorithm, robots=args.robots or None)
         pre_walks, robots = pre.walks, pre.robots
@@ -467,11 +477,12 @@ def run_demo(args: argparse.Namespace) -> int:
     else:
         duration = max(600.0, 3 * pattern_period(inst, pre_walks))
     out = Path(args.out)
-    stall = {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0))} if args.motion == "base" else {}
+    stall = {"stall_timeout": max(60.0, 2 * (args.speed or 1000.0)),
+             "arrival_radius": float(args.arrival_radius)} if args.motion == "base" else {}
     att = attrition_params(args, robots, duration)
     base_params = {"speed_cv": noise.speed_cv, "stop_rate": noise.stop_rate, "stop_mean": noise.stop_mean,
                    "engine": args.engine}
-    specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed,
+    specs = patrol_nodes(robots=robots, instance=inst_path, algorithm=args.algorithm, speed=args.speed, seed=args.seed,
                          stop_at=duration, output_dir=str(out.resolve()),
                          report_period=duration / (100 if args.lose_robot is not None else 20), **pace_args(args),
                          motion=args.motion, base_params=base_params, planner_params=planner_params,

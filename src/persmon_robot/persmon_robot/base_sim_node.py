@@ -19,6 +19,9 @@ base at rest since before a goal's stamp starts at the stamp (the robot node sta
 the departure it decided, which at high simulation speed can be a tick in the past); otherwise at
 once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival.
 
+A goal that comes before the instance (the latched topics are not ordered with each other) waits
+for it: on a Euclidean length instead of the graph's, the first move took the wrong time.
+
 An initial pose stamped at or before the latest goal's stamp is stale (sent before that goal,
 delivered after it: the two topics are not ordered with each other) and ignored with a warning.
 
@@ -53,7 +56,7 @@ from persmon_msgs_json import Instance as InstanceMsg
 from persmon_msgs_json import Status, topics
 from persmon_msgs_json.ros import latched_qos, stream_qos
 from persmon_planner.instance import instance_from_dict
-from persmon_planner.latency.robustness import NoiseModel
+from persmon_planner.latency.robustness import NoiseModel, base_traversal
 from persmon_planner.nodes.common import now_s, publish_json, spin_node, subscribe_json, use_sim_time
 from persmon_planner.nodes.params import DescribedNode
 
@@ -150,6 +153,7 @@ class BaseSimNode(DescribedNode):
         self.last_pub = -math.inf
         self.last_goal = -math.inf  # stamp of the latest accepted goal (an initial pose stamped before it is stale)
         self.goals = 0
+        self.pending_goal: PoseStamped | None = None  # a goal that came before the instance
         self.rejected = 0
         self.box: tuple[np.ndarray, np.ndarray] | None = None
         self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
@@ -178,6 +182,9 @@ class BaseSimNode(DescribedNode):
         self.box = (lo - margin, hi + margin)
         if self.fleet is not None:
             self.fleet.on_instance(self.inst)
+        elif self.pending_goal is not None:
+            goal, self.pending_goal = self.pending_goal, None
+            self.on_goal(goal)
 
     def vertex_at(self, p: np.ndarray) -> int | None:
         if self.xy is None:
@@ -255,6 +262,9 @@ class BaseSimNode(DescribedNode):
         self.publish_odom(t)
 
     def on_goal(self, msg: PoseStamped) -> None:
+        if self.inst is None:  # its nominal length needs the graph: start it when the instance comes
+            self.pending_goal = msg  # (its stamp back-dates the start, so nothing is lost)
+            return
         t = now_s(self)
         p = msg.pose.position
         why = self.goal_problem(msg)
@@ -284,19 +294,9 @@ class BaseSimNode(DescribedNode):
         self.advance(t)  # a back-dated move may be over already: report the arrival without waiting a tick
 
     def _moving(self, length: float) -> tuple[float, list[tuple[float, float]]]:
-        """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model)."""
-        nm = self.noise
-        move = length / self.max_speed
-        if nm.speed_cv > 0 and move > 0:
-            mu, sigma = nm.lognormal
-            move *= float(self.rng.lognormal(mu, sigma))
-        stops: list[tuple[float, float]] = []
-        if nm.stop_rate > 0 and nm.stop_mean > 0:
-            at = float(self.rng.exponential(1 / nm.stop_rate))
-            while at < move:
-                stops.append((at, float(self.rng.exponential(nm.stop_mean))))
-                at += float(self.rng.exponential(1 / nm.stop_rate))
-        return move, stops
+        """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model,
+        drawn by ``latency.robustness.base_traversal``, which the experiment's sim engine shares)."""
+        return base_traversal(self.noise, self.rng, length, self.max_speed)
 
     # ------------------------------------------------------------------ odometry
     def publish_odom(self, t: float, pos: np.ndarray | None = None, speed: float = 0.0) -> None:
