@@ -54,6 +54,7 @@ nav:
       - base_sim: nodes/base_sim.md
       - attacker: nodes/attacker.md
   - Command line: cli.md
+  - Experiments and sweeps: experiments.md
   - Instance files: instances.md
   - Running on real robots:
       - Installing (colcon, venv): install.md
