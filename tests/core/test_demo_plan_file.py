@@ -84,3 +84,30 @@ def test_demo_runs_a_walk_plan_file_and_a_markov_plan_file(tmp_path):
     assert ran.kind == "markov" and [(r.robot, r.vertices, r.matrix) for r in ran.robots] == [
         (r.robot, r.vertices, r.matrix) for r in given.robots]
     assert s["visits"] > 0
+
+
+@pytest.mark.timeout(300)
+def test_demo_runs_a_reactive_plan_file_and_refuses_an_unknown_strategy(tmp_path):
+    """A reactive plan (strategy, parameters, start vertices) runs as written: the plan the team ran is the
+    file's, and the robots start where it says; an unknown strategy is refused naming ``algorithm``."""
+    from persmon_planner.plans import reactive_to_plan
+
+    inst = load_instance(default_instance_path())
+    plan = reactive_to_plan(inst, "cr", {0: 3, 1: 8})
+    path = tmp_path / "reactive.json"
+    path.write_text(plan.to_json())
+    bad = json.loads(plan.to_json())
+    bad["algorithm"] = "teleport"
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="algorithm"):
+        load_plan_file(tmp_path / "bad.json", inst)
+    out = tmp_path / "r"
+    p = subprocess.run([str(EXE), "demo", "--plan", str(path), "--duration", "400", "--speed", "max",
+                        "--out", str(out), "--timeout", "200"], capture_output=True, text=True, timeout=280)
+    assert p.returncode == 0, p.stdout + p.stderr
+    s = json.loads((out / "summary.json").read_text())
+    ran = Plan.from_json(s["plans"][0])
+    assert ran.kind == "reactive" and ran.algorithm == "cr"
+    assert [(r.robot, str(r.start)) for r in ran.robots] == [(0, str(inst.ids[3])), (1, str(inst.ids[8]))]
+    rows = (out / "visits.csv").read_text().splitlines()[1:]
+    assert len(rows) > 10

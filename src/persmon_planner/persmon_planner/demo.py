@@ -415,6 +415,8 @@ def run_demo(args: argparse.Namespace) -> int:
 
         args.plan_file = load_plan_file(args.plan, inst, robots=args.robots)  # ValueError naming the field
         args.kind = args.plan_file.kind
+        if args.kind == "reactive":
+            args.algorithm = args.plan_file.algorithm
     if args.kind == "markov":
         return run_markov_demo(args, inst, inst_path)
     from .strategies import REACTIVE_ALGORITHMS

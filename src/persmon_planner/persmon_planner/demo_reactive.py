@@ -77,7 +77,8 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
 
         if importlib.util.find_spec("irsim") is None:
             raise ValueError("--engine irsim: needs the ir-sim package (pip install ir-sim), which is not installed")
-    robots = args.robots or 2
+    given = getattr(args, "plan_file", None)  # --plan FILE: a reactive plan, checked against the instance
+    robots = len(given.robots) if given is not None else (args.robots or 2)
     duration = args.duration or 3600.0
     out = Path(args.out)
     comm = comm_params(args)
@@ -99,7 +100,8 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          seed=int(getattr(args, "seed", 0) or 0),
                          speed=args.speed, stop_at=duration, output_dir=str(out.resolve()),
                          report_period=duration / 20, **pace, motion=args.motion, base_params=base_params,
-                         planner_params={"params": json.dumps(sp)}, robot_params=rp,
+                         planner_params={"params": json.dumps(sp)} if given is None else
+                         {"plan_file": str(Path(args.plan).resolve())}, robot_params=rp,
                          monitor_params={"interference_distance": float(args.interference_distance)},
                          team_key_file=_key_path(args), record=prepare_record(args, out), viz=want_viz(args))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), reactive {args.algorithm}, {robots} robots, "

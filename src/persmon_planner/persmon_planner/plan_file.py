@@ -1,7 +1,7 @@
 """``persmon demo --plan FILE``: a plan made with ``persmon plan`` checked against the instance it is to run on
 (no ROS).  Every refusal names the field: ``instance_name``, ``kind``, ``robots``, ``robots[k].robot``,
 ``robots[k].walk[i]`` / ``robots[k].vertices[i]`` (a vertex the instance lacks), ``robots[k].matrix[i][j]``
-(a move along an edge the instance lacks)."""
+(a move along an edge the instance lacks), ``algorithm`` (a reactive plan's unknown strategy)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 from persmon_msgs_json import MessageError, Plan
 
 from .instance import Instance
-from .plans import plan_to_chains, plan_to_walks
+from .plans import plan_to_chains, plan_to_reactive, plan_to_walks
 
-KINDS = ("walks", "markov")
+KINDS = ("walks", "markov", "reactive")
 
 
 def load_plan_file(path: str | Path, inst: Instance, robots: int = 0) -> Plan:
@@ -42,7 +42,8 @@ def load_plan_file(path: str | Path, inst: Instance, robots: int = 0) -> Plan:
                                f"{len(ids)} robots, got robot {ids[bad]}")
         if robots and robots != len(ids):
             raise MessageError(f"robots: the plan has {len(ids)} robots, --robots asks for {robots}")
-        (plan_to_walks if plan.kind == "walks" else plan_to_chains)(inst, plan)  # every vertex and move checked
+        # every vertex and move checked (reactive: the strategy's name and every start vertex)
+        {"walks": plan_to_walks, "markov": plan_to_chains, "reactive": plan_to_reactive}[plan.kind](inst, plan)
     except MessageError as exc:
         raise ValueError(f"{where}: {exc}") from None
     except ValueError as exc:  # an InstanceError

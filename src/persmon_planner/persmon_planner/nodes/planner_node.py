@@ -132,12 +132,13 @@ class PlannerNode(DescribedNode):
             self.publish_plan(resumed)
             return
         if self.plan_file:
-            from ..plans import plan_to_chains, plan_to_walks
+            from ..plans import plan_to_chains, plan_to_reactive, plan_to_walks
 
             try:
                 with open(self.plan_file) as fh:
                     plan = Plan.from_json(fh.read())
-                (plan_to_chains if plan.kind == "markov" else plan_to_walks)(self.inst, plan)  # every id checked
+                check = {"markov": plan_to_chains, "reactive": plan_to_reactive}.get(plan.kind, plan_to_walks)
+                check(self.inst, plan)  # every id checked
                 self.kind = plan.kind  # re-plans after a loss make plans of the same kind
             except (OSError, MessageError, InstanceError, ValueError) as exc:
                 self.get_logger().error(f"plan_file {self.plan_file!r}: {exc}; publishing nothing")
