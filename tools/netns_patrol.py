@@ -415,7 +415,9 @@ def visits_reached(out: Path) -> tuple[str, bool, str]:
     live = s["liveness"]["robots"]
     rows = np.array(_robots(out))
     counts = {int(r): int(np.sum(rows == int(r))) for r in live}
-    ok = bool(live) and all(x["received"] == x["sent"] == counts[int(r)] for r, x in live.items())
+    # visits.csv holds each visit once (the record de-duplicates); the monitor's ``received`` also counts the
+    # repeats a replay after a cut link brings (docs/reliability.md), so it may exceed ``sent``
+    ok = bool(live) and all(x["sent"] == counts[int(r)] <= x["received"] for r, x in live.items())
     return ("every visit published reached the monitor", ok,
             "; ".join(f"robot {r}: sent {x['sent']}, received {x['received']}, in visits.csv {counts[int(r)]}"
                       for r, x in live.items()))

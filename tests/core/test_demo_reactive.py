@@ -154,7 +154,7 @@ def check_ideal_moves(rows, inst, team=None) -> None:
 
 @pytest.fixture(scope="module")
 def hcr_run(tmp_path_factory):
-    from conftest import BENCH_MAPS
+    BENCH_MAPS = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks" / "patrolling_sim_maps"
 
     if not BENCH_MAPS.is_dir():
         pytest.skip("shared/benchmarks not present beside the checkout")
