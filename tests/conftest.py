@@ -124,6 +124,28 @@ def release_domain(fh) -> None:
     fh.close()
 
 
+@pytest.fixture(scope="session", autouse=True)
+def worker_ros_domain():
+    """The default ROS domain of this pytest process (each pytest-xdist worker its own, locked for the whole
+    session): module- and session-scoped fixtures are set up before the per-test ``ros_domain`` below, so a
+    demo they start used to run in the one ``ROS_DOMAIN_ID`` the Makefile gives every worker, and two workers'
+    demos heard each other (a bag with another run's visits)."""
+    got = acquire_domain()
+    if got is None:
+        pytest.fail(f"every ROS domain in {DOMAINS} is held by another test run")
+    dom, fh = got
+    old = os.environ.get("ROS_DOMAIN_ID")
+    os.environ["ROS_DOMAIN_ID"] = str(dom)
+    try:
+        yield dom
+    finally:
+        if old is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = old
+        release_domain(fh)
+
+
 @pytest.fixture(autouse=True)
 def ros_domain(monkeypatch):
     """Every test runs in a ROS domain no other test (of this run or another pytest on the machine)

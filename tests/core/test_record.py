@@ -28,11 +28,6 @@ QOS_FIELDS = {"history", "depth", "reliability", "durability", "deadline", "life
               "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
 
 
-# Known since the reliability merge: the robots' first visits (t = 0) reach the monitor by replay but
-# precede the recorder, so the bag lacks them; to fix in the next session (closing note).
-BAG_START = "the bag lacks the t = 0 visits the monitor got by replay (reliability merge)"
-
-
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rec") / "demo"
@@ -74,7 +69,6 @@ def test_metadata_is_rosbag2_v9(run):
     assert sum(t["message_count"] for t in topics.values()) == meta["message_count"]
 
 
-@pytest.mark.xfail(reason=BAG_START, strict=False)
 def test_mcap_file_read_raw(run):
     """The mcap package (not rosbags) reads the file: channels, schemas, counts, and the visits."""
     from mcap.reader import make_reader
@@ -196,7 +190,6 @@ def test_evaluate_bag_equals_the_live_monitor(run):
     assert got["max_latency"] == summary["latency"]["max_latency"]
 
 
-@pytest.mark.xfail(reason=BAG_START, strict=False)
 def test_export_patrolling_sim_layout(run, tmp_path):
     out = tmp_path / "ps"
     p = subprocess.run([str(EXE), "export", str(run), "--format", "patrolling_sim", "-o", str(out), "--name", "exp1"],

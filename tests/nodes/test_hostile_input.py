@@ -314,17 +314,8 @@ CASES = [("planner", topics.STATUS), ("monitor", topics.INSTANCE), ("monitor", t
          ("estimator", topics.DETECTION_REPORTS)]
 
 
-# Failing since the reliability merge (restart without loss: visits held until the record opens, replays,
-# de-duplication) met this module's state fingerprint: left for the next session (closing note).
-KNOWN_INTERPLAY = {("monitor", topics.INSTANCE), ("monitor", topics.VISITS), ("world", topics.STATUS)}
-KNOWN_INTERPLAY_REASON = ("the monitor's restart state (held visits, replay and de-duplication records) changes on "
-                          "documents the fingerprint expects to leave it unchanged; to fix in the next session")
-
-
 @pytest.mark.parametrize("who, topic", CASES, ids=[f"{w}-{t.rsplit('/', 1)[1]}" for w, t in CASES])
-def test_every_subscription_survives_any_document(team, who, topic, request):
-    if (who, topic) in KNOWN_INTERPLAY:
-        request.applymarker(pytest.mark.xfail(reason=KNOWN_INTERPLAY_REASON, strict=False))
+def test_every_subscription_survives_any_document(team, who, topic):
     node = getattr(team, who)
     if not any(s.topic_name == topic for s in node.subscriptions):
         pytest.skip(f"{who} does not subscribe to {topic} in this team")
@@ -394,8 +385,6 @@ def test_bad_numbers_inside_status_data_are_refused_by_the_handlers(team):
     assert number(3, "data.x", minimum=0.0) == 3.0
 
 
-@pytest.mark.xfail(reason="markov team: a visit at 1e308 is taken into the monitor's held visits before the "
-                          "record opens (reliability merge); to fix in the next session", strict=False)
 def test_absurd_documents_are_refused_naming_the_field(team):
     """Documents the schema lets through but no run can produce: refused (logged and dropped), the
     reason naming the field, the node's state unchanged; their sane twins are accepted."""
