@@ -113,3 +113,16 @@ def test_tsp_tour_optimal_on_small_instances():
         D = random_knn_instance(7, seed=seed).distance
         best = min(tour_length(D, [0, *p]) for p in permutations(range(1, 7)))
         assert tour_length(D, tsp_tour(D)) == pytest.approx(best)
+
+
+def test_an_unhashable_vertex_id_is_an_instance_error(fig31):
+    """A message's vertex may be any JSON value: a list is refused as an unknown vertex (InstanceError, which
+    the nodes log and drop), not a TypeError (a node bug; hypothesis found it through the world's attacks)."""
+    import pytest
+
+    from persmon_planner.instance import InstanceError
+
+    for bad in ([], {"a": 1}, [1]):
+        with pytest.raises(InstanceError, match="unknown vertex id"):
+            fig31.idx(bad)
+    assert fig31.idx("b") == 1

@@ -74,7 +74,12 @@ class Instance:
         return {v.id: k for k, v in enumerate(self.vertices)}
 
     def idx(self, vid: VertexId) -> int:
-        """Position of vertex id ``vid``; accepts ``"3"`` for an integer id 3 and vice versa."""
+        """Position of vertex id ``vid``; accepts ``"3"`` for an integer id 3 and vice versa; InstanceError for
+        anything else, an unhashable value (a list from a message) included."""
+        try:
+            hash(vid)
+        except TypeError:
+            raise InstanceError(f"unknown vertex id {vid!r}") from None
         if vid in self.index:
             return self.index[vid]
         alt: Any = str(vid) if not isinstance(vid, str) else (int(vid) if vid.lstrip("-").isdigit() else None)
