@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -156,4 +157,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     assert inp["auth"]["unsigned"] > 10 and inp["auth"]["forged"] > 10 and dropped > 0, inp
     assert "monitor input:" in stdout
     logs = {p.name: p.read_text() for p in (out / "logs").glob("*.log")}
+    # rclpy's own "Exception ignored in: <function Future.__del__ ...>" at interpreter exit is not a node's error
+    logs = {n: re.sub(r"Exception ignored in: <function Future.__del__.*?AttributeError: [^\n]*\n", "", t, flags=re.S)
+            for n, t in logs.items()}
     assert not [n for n, text in logs.items() if "Traceback" in text], [n for n, t in logs.items() if "Traceback" in t]
