@@ -97,17 +97,31 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
                                          else stream_qos()) for t in docs}
         seen: list[str] = []  # the team's genuine visits (this node's subscription also hears its own spray)
         sprayed = set(docs[topics.VISITS])
-        node.create_subscription(String, topics.VISITS,
-                                 lambda m: None if m.data in sprayed else seen.append(m.data), stream_qos())
-        sent = blocked = 0
+        def genuine(data: str) -> bool:  # a signed document not sprayed here (DDS cuts a string at NUL, so a
+            if data in sprayed:          # sprayed "...\x00..." comes back as another string: not a team visit)
+                return False
+            try:
+                doc = json.loads(data)
+            except ValueError:
+                return False
+            return isinstance(doc, dict) and doc.get("type") in ("visit", "visits") and "auth" in doc
 
-        def spray(topic: str, doc: str) -> None:  # a full queue (readers slower than the spray) refuses the rest
+        node.create_subscription(String, topics.VISITS,
+                                 lambda m: seen.append(m.data) if genuine(m.data) else None, stream_qos())
+        # the replays have a writer of their own: behind the garbage's writer (whose queue a slow reader
+        # fills, so its publish is refused) they would rarely get through on a loaded machine
+        replay_pub = node.create_publisher(String, topics.VISITS, stream_qos())
+        sent = blocked = replays = 0
+
+        def spray(topic: str, doc: str, pub=None) -> bool:  # a full queue (readers slower than the spray) refuses the rest
             nonlocal sent, blocked
             try:
-                pubs[topic].publish(String(data=doc))
+                (pub or pubs[topic]).publish(String(data=doc))
                 sent += 1
+                return True
             except RCLError:
                 blocked += 1
+                return False
         k = 0
         t_end = time.monotonic() + 350
 
@@ -125,7 +139,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
                     continue
                 spray(t, d)
             if seen and k % 5 == 0:  # replay a genuine (signed) visit of the team
-                spray(topics.VISITS, seen[(k // 5) % len(seen)])
+                replays += spray(topics.VISITS, seen[(k // 5) % len(seen)], replay_pub)
             k += 1
             executor.spin_once(timeout_sec=0.0)
             time.sleep(max(0.0, t_round + k * PERIOD - time.monotonic()))
@@ -141,7 +155,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
         rclpy.shutdown(context=ctx)
     stdout = demo.communicate(timeout=60)[0]
     assert demo.returncode == 0, stdout
-    assert sent > 200 and seen, (sent, blocked, len(seen))
+    assert sent > 200 and seen and replays > 20, (sent, blocked, len(seen), replays)
     summary = json.loads((out / "summary.json").read_text())
     pred = evaluate_walk_plan(inst, Plan.from_json(summary["plan"]))
     obs = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
@@ -154,7 +168,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     # a replayed genuine visit is dropped by the auth layer (counter not above the last) or, when the replay
     # reaches the monitor before the original, the original is then a repeat of the record (reliability)
     dropped = inp["auth"]["replayed"] + summary.get("record", {}).get("duplicates_dropped", 0)
-    assert inp["auth"]["unsigned"] > 10 and inp["auth"]["forged"] > 10 and dropped > 0, inp
+    assert inp["auth"]["unsigned"] > 10 and inp["auth"]["forged"] > 10 and dropped >= 10, (replays, inp)
     assert "monitor input:" in stdout
     logs = {p.name: p.read_text() for p in (out / "logs").glob("*.log")}
     # rclpy's own "Exception ignored in: <function Future.__del__ ...>" at interpreter exit is not a node's error

@@ -110,7 +110,13 @@ class RosHarness:
         def seen() -> bool:
             return all(n.get_clock().now().nanoseconds * 1e-9 >= t - 1e-9 for n in self.nodes)
 
-        if not self.spin_until(seen, timeout=timeout):
+        # /clock is BEST_EFFORT with depth 1 (rclpy's TimeSource): on a loaded machine one message can be
+        # lost for every node at once, so the same time is published again until all have it (idempotent)
+        end = time.monotonic() + timeout
+        while not seen() and time.monotonic() < end:
+            if not self.spin_until(seen, timeout=min(0.5, max(0.0, end - time.monotonic()))):
+                self.publish_clock(t)
+        if not seen():
             late = [n.get_name() for n in self.nodes if n.get_clock().now().nanoseconds * 1e-9 < t - 1e-9]
             raise TimeoutError(f"sim t={t:g}: /clock not received within {timeout:g} wall s by {late}")
         for n in self.nodes:
