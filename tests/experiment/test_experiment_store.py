@@ -31,3 +31,18 @@ def test_torn_last_line_dropped_and_cut(tmp_path):
     assert [r["cell"] for r in got] == ["a", "b"] and list(got[0]) == list(COLUMNS)
     assert got[1]["idleness.avg"] == "2.5"
     assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind
+
+
+def test_table_rebuilt_from_the_log_at_the_end(tmp_path):
+    """Rows appended within a second share one table rewrite; ``finish`` (the end of a sweep, Ctrl-C included)
+    writes the table from the log on disk, also a row whose log line landed but whose table write did not."""
+    st = ResultStore(tmp_path)
+    for c in "abc":
+        st.append(row(c))
+    with open(tmp_path / "results.csv") as fh:
+        assert [r["cell"] for r in csv.DictReader(fh)] == ["a"]  # b and c came within the same second
+    with open(tmp_path / "results.jsonl", "ab") as fh:  # an interrupt after the log line, before the table
+        fh.write(b'{"cell":"d","status":"ok"}\n')
+    st.finish()
+    with open(tmp_path / "results.csv") as fh:
+        assert [r["cell"] for r in csv.DictReader(fh)] == ["a", "b", "c", "d"]

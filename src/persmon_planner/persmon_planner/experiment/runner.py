@@ -235,7 +235,7 @@ def run_sweep(cfg: Config, out: str | Path, *, engine: str = "sim", jobs: int | 
     finally:
         if bar:
             bar.close()
-        store.write_parquet()
+        store.finish()
     return counts
 
 

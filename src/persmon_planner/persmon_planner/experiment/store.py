@@ -3,7 +3,8 @@
 ``DIR/results.jsonl`` is the log: one JSON object per finished run, appended with a single
 ``write`` of the whole line and an ``fsync``.  A crash or a kill can leave only a torn *last*
 line, which :meth:`ResultStore.load` drops (and the next append truncates away).
-``DIR/results.csv`` is the table made from the log, rewritten after every run to a temporary file
+``DIR/results.csv`` is the table made from the log, rewritten (at most once a wall second, and at the
+end of a sweep or on Ctrl-C, from the log on disk) to a temporary file
 and renamed over the old one (``os.replace`` is atomic on POSIX), so whoever reads it, whenever,
 sees whole rows of the runs done, never a torn one.  ``DIR/results.parquet`` is written the same
 way at the end of a sweep (and on Ctrl-C) when pyarrow is installed.  A cell appearing more than
@@ -15,7 +16,9 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +45,7 @@ class ResultStore:
         self.out.mkdir(parents=True, exist_ok=True)
         self.log = self.out / "results.jsonl"
         self.rows: dict[str, dict[str, Any]] = {}
+        self.csv_wall, self.csv_period = -math.inf, 1.0
         self.load()
 
     def load(self) -> dict[str, dict[str, Any]]:
@@ -78,7 +82,14 @@ class ResultStore:
         finally:
             os.close(fd)
         self.rows[row["cell"]] = row
+        if time.monotonic() - self.csv_wall >= self.csv_period:  # the table, rebuilt at most once a second
+            self.write_csv()                                     # (and at the end: ``finish``)
+
+    def finish(self) -> None:
+        """The table from the log as it is on disk (also after an interrupt between a log line and the table)."""
+        self.load()
         self.write_csv()
+        self.write_parquet()
 
     def table(self) -> list[dict[str, Any]]:
         return list(self.rows.values())
@@ -91,6 +102,7 @@ class ResultStore:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
         path = self.out / "results.csv"
         atomic_write(path, buf.getvalue())
+        self.csv_wall = time.monotonic()
         return path
 
     def write_parquet(self) -> Path | None:
