@@ -216,3 +216,36 @@ def test_a_stale_initial_pose_does_not_stop_the_goal_being_followed(ros):
     ros.run_clock(30.0, dt=1.0)
     assert base.trav is None and np.allclose(base.pos, [20.0, 0.0]), base.pos  # it went on to b
     assert base.rest_since == pytest.approx(20.0)  # in the 20 s the edge takes, from the goal's stamp
+
+
+def test_an_initial_pose_before_the_instance_is_placed_on_its_edge(ros):
+    """The robot's initial pose can reach the base before the latched instance (seen in CI: a ros-engine run's
+    first move then took another time than the sim engine's).  Placed mid-edge a -> b, whose length (40) is
+    twice its drawn distance (20), the move on to b takes half the edge's length, not the straight line."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+
+    verts = [{"id": c, "x": x, "y": y, "latency": 400} for c, x, y in [("a", 0, 0), ("b", 20, 0), ("c", 10, 10)]]
+    edges = [{"source": s, "target": t, "length": 40} for s, t in [("a", "b"), ("b", "c"), ("c", "a")]]
+    inst = instance_from_dict({"name": "long-edges", "vertices": verts, "edges": edges})
+    base = ros.add(BaseSimNode(context=ros.context, node_name="base_0", parameter_overrides=[
+        P("robot_id", 0), P("max_speed", SPEED)]))
+    init = ros.driver.create_publisher(PoseWithCovarianceStamped, "/robot_0/initialpose", 10)
+    goal = ros.driver.create_publisher(PoseStamped, "/robot_0/goal_pose", 10)
+    pub_i = ros.publisher(topics.INSTANCE, latched_qos())
+    assert ros.spin_until(lambda: init.get_subscription_count() > 0, timeout=20)
+    pose = PoseWithCovarianceStamped()  # half-way from a to b, heading to b (+x)
+    pose.header.frame_id = "map"
+    pose.pose.pose.position.x = 10.0
+    pose.pose.pose.orientation.w = 1.0
+    init.publish(pose)
+    ros.spin(0.5)  # delivered, before the instance
+    pub_i.publish(wrap(InstanceMsg(document=instance_to_dict(inst))))
+    assert ros.spin_until(lambda: base.placed, timeout=20)
+    assert np.allclose(base.pos, [10.0, 0.0])
+    g = PoseStamped()
+    g.header.frame_id = "map"
+    g.header.stamp.nanosec = 1
+    g.pose.position.x = 20.0  # vertex b
+    goal.publish(g)
+    assert ros.spin_until(lambda: base.goals == 1, timeout=10)
+    assert base.trav.t_end == pytest.approx(20.0)  # 40 * 10 / 20 at unit speed (the straight line: 10)

@@ -19,8 +19,9 @@ base at rest since before a goal's stamp starts at the stamp (the robot node sta
 the departure it decided, which at high simulation speed can be a tick in the past); otherwise at
 once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival.
 
-A goal that comes before the instance (the latched topics are not ordered with each other) waits
-for it: on a Euclidean length instead of the graph's, the first move took the wrong time.
+A goal or an initial pose that comes before the instance (the latched topics are not ordered with each
+other, nor with the robot's topics) waits for it: on a Euclidean length instead of the graph's, or
+placed with no vertex or edge under it, the first move took the wrong time.
 
 An initial pose stamped at or before the latest goal's stamp is stale (sent before that goal,
 delivered after it: the two topics are not ordered with each other) and ignored with a warning.
@@ -154,6 +155,7 @@ class BaseSimNode(DescribedNode):
         self.last_goal = -math.inf  # stamp of the latest accepted goal (an initial pose stamped before it is stale)
         self.goals = 0
         self.pending_goal: PoseStamped | None = None  # a goal that came before the instance
+        self.pending_pose: PoseWithCovarianceStamped | None = None  # an initial pose that came before it
         self.rejected = 0
         self.box: tuple[np.ndarray, np.ndarray] | None = None
         self.status_pub = self.create_publisher(String, topics.STATUS, stream_qos())
@@ -182,7 +184,11 @@ class BaseSimNode(DescribedNode):
         self.box = (lo - margin, hi + margin)
         if self.fleet is not None:
             self.fleet.on_instance(self.inst)
-        elif self.pending_goal is not None:
+            return
+        if self.pending_pose is not None:
+            pose, self.pending_pose = self.pending_pose, None
+            self.on_initial_pose(pose)
+        if self.pending_goal is not None:
             goal, self.pending_goal = self.pending_goal, None
             self.on_goal(goal)
 
@@ -235,6 +241,9 @@ class BaseSimNode(DescribedNode):
         p = msg.pose.pose.position
         if not (math.isfinite(p.x) and math.isfinite(p.y)):
             self.get_logger().warning(f"base {self.ns}: initial pose with non-finite values dropped")
+            return
+        if self.xy is None:  # which vertex or edge it stands on needs the graph: placed when the instance comes
+            self.pending_pose = msg  # (seen under load: placed before it, a mid-edge start took the wrong time)
             return
         t = now_s(self)
         st = stamp_s(msg.header.stamp)
