@@ -7,6 +7,7 @@ import math
 import random
 import statistics
 
+import numpy as np
 import pytest
 
 from persmon_planner.idleness import (
@@ -145,3 +146,29 @@ def test_periodic_exact_against_cyclic_gaps_and_long_runs():
     assert (lim["min"], lim["max"]) == (s["min"], s["max"])
     with pytest.raises(ValueError, match="period"):
         periodic_idleness_stats([(0, 10.0, 0)], 1, period)
+
+
+def test_vectorised_leg_interferences_equal_the_snapshot_loop():
+    """``leg_interference_events`` (numpy, what the monitor runs) against ``sample_legs`` +
+    ``interference_events`` (plain Python loops), on random walks of robots that appear and disappear."""
+    from persmon_planner.idleness import leg_interference_events
+
+    rng = np.random.default_rng(7)
+    for trial in range(20):
+        legs = []
+        for r in rng.choice(40, size=int(rng.integers(2, 7)), replace=False):
+            t, p = float(rng.uniform(0, 5)), rng.uniform(0, 10, 2)
+            for _ in range(int(rng.integers(1, 12))):
+                t1, q = t + float(rng.choice([0.0, rng.uniform(0.1, 4)])), rng.uniform(0, 10, 2)
+                legs.append((int(r), t, tuple(p), t1, tuple(q if t1 > t else p)))
+                t, p = t1 + float(rng.choice([0.0, 0.0, rng.uniform(0, 2)])), (q if t1 > t else p)
+        dt, dist = float(rng.uniform(0.05, 0.5)), float(rng.uniform(0.5, 3))
+        want = interference_events(sample_legs(legs, dt), dist)
+        got = leg_interference_events(legs, dt, dist, chunk=int(rng.integers(1, 50)))
+        assert got == want, trial
+        lo, hi = 1.0, 9.0
+        assert leg_interference_events(legs, dt, dist, start=lo, end=hi) == \
+            interference_events(sample_legs(legs, dt, start=lo, end=hi), dist)
+    assert leg_interference_events([(0, 0.0, (0, 0), 1.0, (1, 0))], 0.1, 1.0) == []  # one robot: none
+    with pytest.raises(ValueError, match="distance"):
+        leg_interference_events(legs, 0.1, -1.0)

@@ -65,7 +65,7 @@ def interference_summary(xy: np.ndarray, robot: Sequence[int], vertex: Sequence[
     """``{distance, dt, count, per_robot, events}`` (events: ``[time, robot_a, robot_b]`` from ``count_from``
     on, the first ``max_events``; None: all).  ``count`` is None when the vertices have no distinct
     coordinates (no positions)."""
-    from .idleness import interference_events, sample_legs
+    from .idleness import leg_interference_events
 
     out: dict[str, Any] = {"distance": float(distance), "dt": None, "count": 0, "per_robot": {}, "events": []}
     if len(xy) > 1:
@@ -84,7 +84,7 @@ def interference_summary(xy: np.ndarray, robot: Sequence[int], vertex: Sequence[
     lo = min(lg[1] for lg in legs)
     hi = max(lg[3] for lg in legs) if end is None else end
     dt = max(dt, (hi - lo) / max_snapshots)
-    events = [e for e in interference_events(sample_legs(legs, dt, start=lo, end=hi), distance) if e[0] >= count_from]
+    events = [e for e in leg_interference_events(legs, dt, distance, start=lo, end=hi) if e[0] >= count_from]
     per: dict[str, int] = {}
     for _, a, b in events:
         per[str(a)] = per.get(str(a), 0) + 1
@@ -154,6 +154,7 @@ class FieldLog:
         self.depart: list[float] = []
         self.distance, self.dt, self.period = float(distance), float(dt), float(period)
         self.cache: tuple[int, float, dict[str, Any] | None] = (-1, -math.inf, None)  # (visits, wall, result)
+        self.cost = 0.0  # wall s the last recomputation took
 
     def add(self, vertex: int, arrive: float, depart: float, robot: int) -> None:
         self.vertex.append(int(vertex))
@@ -166,9 +167,12 @@ class FieldLog:
 
         n, wall, res = self.cache
         w = time.monotonic()
-        if res is not None and (n == len(self.vertex) or (not force and w - wall < self.period)):
+        # between forced (final) results at most one recomputation every ``period`` wall s, and never more
+        # often than 10 times its own cost: the metrics take at most a tenth of the monitor's time
+        if res is not None and (n == len(self.vertex) or (not force and w - wall < max(self.period, 10 * self.cost))):
             return res
         res = run_metrics(inst, self.robot, self.vertex, self.arrive, self.depart, start=start, end=now,
                           distance=self.distance, dt=self.dt)
         self.cache = (len(self.vertex), w, res)
+        self.cost = time.monotonic() - w
         return res

@@ -168,6 +168,64 @@ def interference_counts(tracks: Iterable[Snapshot], distance: float) -> dict[int
     return out
 
 
+def leg_interference_events(legs: Iterable[tuple[int, float, Sequence[float], float, Sequence[float]]],
+                            dt: float, distance: float, *, start: float | None = None, end: float | None = None,
+                            chunk: int = 4096) -> list[tuple[float, int, int]]:
+    """``interference_events(sample_legs(legs, dt, start=start, end=end), distance)``, vectorised.
+
+    The same snapshots (times ``start + k dt``; a robot on the first of its legs, in time order, that
+    ends at or after the snapshot, present if that leg has begun) and the same encounters, computed
+    with numpy over blocks of ``chunk`` snapshots and every pair of robots at once: O(S R^2) work in
+    C instead of Python (the monitor recomputes this at every write; 50 robots made it 73 % of its
+    time).  Legs of one robot must not overlap (``legs_from_visits`` makes them so)."""
+    if isinstance(distance, bool) or not isinstance(distance, (int, float)) or not math.isfinite(distance) \
+            or distance < 0:
+        raise ValueError(f"interference distance: expected a finite number >= 0, got {distance!r}")
+    if not dt > 0 or not math.isfinite(dt):
+        raise ValueError(f"dt: expected a finite number > 0, got {dt!r}")
+    by_robot: dict[int, list[tuple[float, float, float, float, float, float]]] = {}
+    for k, (r, t0, a, t1, b) in enumerate(legs):
+        if not (math.isfinite(t0) and math.isfinite(t1)) or t1 < t0:
+            raise ValueError(f"legs[{k}]: expected finite t0 <= t1, got {t0!r}, {t1!r}")
+        by_robot.setdefault(int(r), []).append((float(t0), float(a[0]), float(a[1]), float(t1), float(b[0]),
+                                                float(b[1])))
+    if len(by_robot) < 2:
+        return []
+    ids = sorted(by_robot)
+    arrs = []
+    for r in ids:
+        g = np.array(sorted(by_robot[r], key=lambda x: x[0]))
+        arrs.append(g)
+    lo = min(g[0, 0] for g in arrs) if start is None else start
+    hi = max(g[-1, 3] for g in arrs) if end is None else end
+    n_snap = int(math.floor((hi - lo) / dt + 1e-9)) + 1
+    ia, ib = np.triu_indices(len(ids), 1)
+    events: list[tuple[float, int, int]] = []
+    prev = np.zeros(len(ia), dtype=bool)
+    for c0 in range(0, max(n_snap, 0), chunk):
+        times = lo + dt * np.arange(c0, min(c0 + chunk, n_snap))
+        X = np.full((len(times), len(ids)), np.nan)
+        Y = np.full_like(X, np.nan)
+        for j, g in enumerate(arrs):
+            i = np.searchsorted(g[:, 3], times, side="left")  # the first leg ending at or after t
+            ok = i < len(g)
+            i = np.minimum(i, len(g) - 1)
+            t0, t1 = g[i, 0], g[i, 3]
+            ok &= t0 <= times
+            span = t1 - t0
+            f = np.where(span > 0, (times - t0) / np.where(span > 0, span, 1.0), 0.0)
+            X[:, j] = np.where(ok, g[i, 1] + f * (g[i, 4] - g[i, 1]), np.nan)
+            Y[:, j] = np.where(ok, g[i, 2] + f * (g[i, 5] - g[i, 2]), np.nan)
+        d = np.hypot(X[:, ia] - X[:, ib], Y[:, ia] - Y[:, ib])
+        with np.errstate(invalid="ignore"):
+            touch = d <= distance  # NaN (a robot absent): no contact
+        start_ = touch & ~np.vstack([prev[None, :], touch[:-1]])
+        prev = touch[-1]
+        ks, ps = np.nonzero(start_)
+        events += [(float(times[k]), ids[ia[p]], ids[ib[p]]) for k, p in zip(ks.tolist(), ps.tolist())]
+    return events
+
+
 def sample_legs(legs: Iterable[tuple[int, float, Sequence[float], float, Sequence[float]]],
                 dt: float, *, start: float | None = None, end: float | None = None) -> list[Snapshot]:
     """Snapshots every ``dt`` from straight-line legs ``(robot, t0, xy0, t1, xy1)``.

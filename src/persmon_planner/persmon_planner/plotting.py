@@ -35,7 +35,9 @@ def _graph(ax, inst: Instance) -> None:
 
 def plot_walks(ax, inst: Instance, walks: list[TimedWalk], arrows: bool = True) -> None:
     """Each robot's expanded walk (shortest paths included) in its own colour, with an arrow on
-    every edge in the direction of travel."""
+    every edge in the direction of travel (one ``quiver`` per robot: 50 robots on 500 vertices drew
+    thousands of annotations and the auto-placed legend took minutes; the legend names at most 10
+    robots, and is placed with ``best`` only for a few lines)."""
     import matplotlib.pyplot as plt
 
     _graph(ax, inst)
@@ -43,19 +45,22 @@ def plot_walks(ax, inst: Instance, walks: list[TimedWalk], arrows: bool = True) 
     xy = inst.xy
     span = float(np.ptp(xy, axis=0).max()) if len(xy) > 1 else 1.0
     for r, w in enumerate(walks):
-        seq = list(expand(inst, w).vertex) + [expand(inst, w).vertex[0]]
-        off = (r - (len(walks) - 1) / 2) * 0.006 * span
+        vs = expand(inst, w).vertex
+        seq = list(vs) + [vs[0]]
+        off = (r - (len(walks) - 1) / 2) * min(0.006, 0.03 / max(len(walks), 1)) * span  # side by side, 3 % at most
         col = cmap(r % 10)
-        ax.plot(xy[seq, 0] + off, xy[seq, 1] + off, color=col, lw=2, alpha=0.8, zorder=2, label=f"robot {r}")
+        ax.plot(xy[seq, 0] + off, xy[seq, 1] + off, color=col, lw=2, alpha=0.8, zorder=2,
+                label=f"robot {r}" if r < 10 else None)
         if arrows:
-            for a, b in zip(seq[:-1], seq[1:]):
-                if a == b:
-                    continue
-                p, q = xy[a] + off, xy[b] + off
-                m = p + 0.55 * (q - p)
-                ax.annotate("", xy=m, xytext=p + 0.45 * (q - p), zorder=5,
-                            arrowprops={"arrowstyle": "-|>", "color": col, "lw": 1.5, "mutation_scale": 14})
-    ax.legend(fontsize=7, loc="best")
+            pairs = np.array([(a, b) for a, b in zip(seq[:-1], seq[1:]) if a != b], dtype=int).reshape(-1, 2)
+            if len(pairs):
+                p, q = xy[pairs[:, 0]] + off, xy[pairs[:, 1]] + off
+                tail, d = p + 0.45 * (q - p), 0.1 * (q - p)
+                ax.quiver(tail[:, 0], tail[:, 1], d[:, 0], d[:, 1], color=col, angles="xy", scale_units="xy",
+                          scale=1, width=0.004, headwidth=5, headlength=6, headaxislength=5, zorder=5)
+    if walks:
+        ax.legend(fontsize=7, loc="best" if len(walks) <= 4 and inst.n <= 60 else "upper right",
+                  title=f"{len(walks)} robots" if len(walks) > 10 else None)
     ax.set_title("walks (arrows: direction of travel)")
 
 
@@ -78,10 +83,11 @@ def plot_latency_heatmap(ax, inst: Instance, vertex: np.ndarray, arrive: np.ndar
     if len(vi):
         ax.scatter(t[ti], vi, marker="|", color="black", s=30, lw=1, label="latency > r(v)")
         ax.legend(fontsize=7, loc="upper right")
-    ax.set_yticks(range(inst.n))
-    ax.set_yticklabels([str(v) for v in inst.ids], fontsize=7)
+    if inst.n <= 60:  # beyond, one label per row is unreadable: matplotlib's own ticks (row numbers)
+        ax.set_yticks(range(inst.n))
+        ax.set_yticklabels([str(v) for v in inst.ids], fontsize=7)
     ax.set_xlabel("simulated time")
-    ax.set_ylabel("vertex")
+    ax.set_ylabel("vertex" if inst.n <= 60 else "vertex (row in the instance)")
     n_viol = len(set(vi.tolist()))
     ax.set_title("latency / r(v) (grey: unconstrained)" + (f"; {n_viol} vertices violated" if n_viol else
                                                             "; no violation"))
