@@ -41,6 +41,15 @@ def test_fleets_group_the_robots_and_keep_every_other_node():
     assert [s.name for s in got if not s.members and s.executable != "robot"] == \
         [s.name for s in specs if s.executable != "robot"]
     assert fleets(specs, 1) == specs
+    # a fleet shares one /clock subscription: the clock waits for 1 (time source) + 1 (step) per fleet instead
+    # of 2 per member (ideal walk robots on a lockstep clock step on it)
+    lock = patrol_nodes(robots=5, instance="x.json", stop_at=100.0, pace="lockstep", viz=False)
+    def wait(specs):
+        return next(s for s in specs if s.executable == "clock").parameters["wait_for"]
+
+    assert wait(lock) == 3 + 5 * 2  # planner, monitor, world; each robot twice
+    assert wait(fleets(lock, 2, keep=(3,))) == 3 + 2 * 2 + 2  # two fleets twice, robot 3 twice
+    assert wait(lock) == 3 + 5 * 2  # the specs given are not changed
     f = next(s for s in got if s.members)
     with pytest.raises(ValueError, match="params_file"):
         f.ros_args()

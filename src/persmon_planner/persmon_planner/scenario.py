@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -189,8 +189,12 @@ def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) 
         return list(specs)
     robots = [s for s in specs if s.executable == "robot" and int(s.parameters.get("robot_id", -1)) not in keep]
     groups = [g for g in (robots[i:i + per_process] for i in range(0, len(robots), per_process)) if len(g) > 1]
+    # a fleet shares one /clock subscription (persmon_robot.fleet_node.share_clock): the clock waits for fewer
+    cut = sum(len(g) - 1 + max(0, sum(bool(m.parameters.get("step_on_clock")) for m in g) - 1) for g in groups)
     out: list[NodeSpec] = []
     for s in specs:
+        if s.executable == "clock" and "wait_for" in s.parameters and cut:
+            s = replace(s, parameters={**s.parameters, "wait_for": max(0, int(s.parameters["wait_for"]) - cut)})
         g = next((g for g in groups if g and g[0] is s), None)
         if g is not None:
             ids = [int(m.parameters["robot_id"]) for m in g]

@@ -18,6 +18,11 @@ every node); ``persmon_planner.scenario.NodeSpec.fleet_params`` writes one.  Glo
 would reach every node alike, and a ``-r __node:=`` remap would rename all of them, so neither is used for members.
 
 A Ctrl-C (SIGINT) stops every member; a member's failure at start-up stops the fleet (exit 1).
+
+The members share one /clock subscription (:func:`share_clock`): each /clock message would
+otherwise wake the executor twice per member (rclpy's time source and the ``step_on_clock`` step),
+and each wake-up costs a pass over every member's entities (py-spy, 25 robots in one executor at
+``--speed max``: 86 % of the fleet's time in ``wait_for_ready_callbacks``).
 """
 
 from __future__ import annotations
@@ -43,6 +48,54 @@ def parse_members(text: str) -> list[tuple[str, str]]:
     if len(set(names)) != len(names):
         raise ValueError(f"--nodes: a node appears twice in {text!r}")
     return out
+
+
+def share_clock(nodes: list) -> int:
+    """One /clock subscription for the whole fleet: every member's ROS clock is attached to the first
+    member's time source (rclpy sets the time of every attached clock from each message) and the
+    members that step on the clock are stepped from one subscription, in member order.  Returns the
+    number of /clock subscriptions removed.  Uses rclpy's ``Node._time_source``; where a future rclpy
+    lacks it, nothing is shared (each member keeps its own subscriptions, as before)."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from persmon_msgs_json import topics
+
+    first = nodes[0]
+    ts = getattr(first, "_time_source", None)
+    if ts is None or not hasattr(ts, "attach_clock") or len(nodes) < 2:
+        return 0
+    from .replay import watch_first_clock
+
+    # a member's first /clock time (``rejoin``) was noted by its own subscription, removed here: the fleet's
+    # members started together and hear the same first time, from the first member's
+    fc = getattr(first, "first_clock", None)
+    if fc is None and any(getattr(n, "first_clock", None) is not None for n in nodes[1:]):
+        fc = first.first_clock = watch_first_clock(first)
+    removed = 0
+    for n in nodes[1:]:
+        if getattr(n, "first_clock", None) is not None:
+            n.first_clock = fc
+        own = getattr(n, "_time_source", None)
+        sub = getattr(own, "_clock_sub", None)
+        if own is None or sub is None:
+            continue
+        n.destroy_subscription(sub)
+        own._clock_sub = None
+        ts.attach_clock(n.get_clock())
+        removed += 1
+    stepping = [n for n in nodes if getattr(n, "clock_step_sub", None) is not None]
+    if len(stepping) > 1:
+        for n in stepping:
+            n.destroy_subscription(n.clock_step_sub)
+            n.clock_step_sub = None
+        removed += len(stepping) - 1
+
+        def step_all(msg: ClockMsg) -> None:
+            for n in stepping:
+                n.on_clock(msg)
+
+        first.clock_step_sub = first.create_subscription(ClockMsg, topics.CLOCK, step_all, 10)
+    return removed
 
 
 def main(args: list[str] | None = None) -> int:
@@ -72,8 +125,10 @@ def main(args: list[str] | None = None) -> int:
             node = RobotNode(node_name=name, namespace=("/" + ns) if ns else "")
             nodes.append(node)
             executor.add_node(node)
+        shared = share_clock(nodes)
         nodes[0].get_logger().info(f"fleet: {len(nodes)} robot nodes in one process: "
-                                   + ", ".join(n.get_fully_qualified_name() for n in nodes))
+                                   + ", ".join(n.get_fully_qualified_name() for n in nodes)
+                                   + f"; one /clock subscription for all ({shared} fewer)")
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

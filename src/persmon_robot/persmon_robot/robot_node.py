@@ -146,8 +146,9 @@ class RobotNode(DescribedNode):
         self.heading = 0.0
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.clock_seen = -float("inf")
+        self.clock_step_sub = None
         if self.step_on_clock:
-            self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, 10)
+            self.clock_step_sub = self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, 10)
 
     def on_clock(self, msg: ClockMsg) -> None:
         """``step_on_clock``: a step at the time the message carries (the node's own clock, set by rclpy's
