@@ -50,6 +50,10 @@ def test_fleets_group_the_robots_and_keep_every_other_node():
     assert wait(lock) == 3 + 5 * 2  # planner, monitor, world; each robot twice
     assert wait(fleets(lock, 2, keep=(3,))) == 3 + 2 * 2 + 2  # two fleets twice, robot 3 twice
     assert wait(lock) == 3 + 5 * 2  # the specs given are not changed
+    big = {s.executable: s.parameters for s in fleets(patrol_nodes(robots=60, instance="x.json", pace="lockstep"), 30)}
+    assert big["clock"]["stall_timeout"] == 30.0 and big["monitor"]["stuck_timeout"] == 30.0  # K wall s, K = 30
+    small = {s.executable: s.parameters for s in fleets(lock, 2)}
+    assert small["clock"]["stall_timeout"] == 10.0 and small["monitor"]["stuck_timeout"] == 10.0  # the defaults
     f = next(s for s in got if s.members)
     with pytest.raises(ValueError, match="params_file"):
         f.ros_args()

@@ -191,10 +191,19 @@ def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) 
     groups = [g for g in (robots[i:i + per_process] for i in range(0, len(robots), per_process)) if len(g) > 1]
     # a fleet shares one /clock subscription (persmon_robot.fleet_node.share_clock): the clock waits for fewer
     cut = sum(len(g) - 1 + max(0, sum(bool(m.parameters.get("step_on_clock")) for m in g) - 1) for g in groups)
+    # one executor steps K robots: its progress moves in bursts K times as long, so the lockstep clock's
+    # "stalled reporter" rule and the monitor's "stuck" rule wait K wall s (at least their 10 s default)
+    # before they give an alive fleet member up (100 robots in 2 fleets of 50: 84 robots left behind, then
+    # declared stuck, at 10 s)
+    patience = float(max((len(g) for g in groups), default=0))
     out: list[NodeSpec] = []
     for s in specs:
         if s.executable == "clock" and "wait_for" in s.parameters and cut:
-            s = replace(s, parameters={**s.parameters, "wait_for": max(0, int(s.parameters["wait_for"]) - cut)})
+            s = replace(s, parameters={**s.parameters, "wait_for": max(0, int(s.parameters["wait_for"]) - cut),
+                                       "stall_timeout": max(float(s.parameters.get("stall_timeout", 10.0)), patience)})
+        if s.executable == "monitor" and groups:
+            s = replace(s, parameters={**s.parameters,
+                                       "stuck_timeout": max(float(s.parameters.get("stuck_timeout", 10.0)), patience)})
         g = next((g for g in groups if g and g[0] is s), None)
         if g is not None:
             ids = [int(m.parameters["robot_id"]) for m in g]
