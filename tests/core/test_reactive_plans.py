@@ -167,3 +167,14 @@ def test_persmon_evaluate_adds_the_idleness_block_for_walks(tmp_path, capsys):
     capsys.readouterr()
     assert main(["evaluate", str(tmp_path / "line.json"), str(tmp_path / "r.json")]) != 0
     assert "plan: a reactive plan decides as it goes" in capsys.readouterr().err
+
+
+def test_strategy_params_json_names_the_field():
+    """One parser for a strategy's JSON parameters (demo ``--strategy-params``, planner ``params``)."""
+    from persmon_planner.plans import strategy_params_json
+
+    assert strategy_params_json("") == {} and strategy_params_json('{"a": 1}') == {"a": 1}
+    with pytest.raises(ValueError, match=r"^--strategy-params: not JSON"):
+        strategy_params_json("{", "--strategy-params")
+    with pytest.raises(ValueError, match=r"^params: expected a JSON object"):
+        strategy_params_json("[1]")

@@ -113,7 +113,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
         replay_pub = node.create_publisher(String, topics.VISITS, stream_qos())
         sent = blocked = replays = 0
 
-        def spray(topic: str, doc: str, pub=None) -> bool:  # a full queue (readers slower than the spray) refuses the rest
+        def spray(topic: str, doc: str, pub=None) -> bool:  # a full queue (slow readers) refuses the rest
             nonlocal sent, blocked
             try:
                 (pub or pubs[topic]).publish(String(data=doc))

@@ -18,13 +18,9 @@ from .scenario import patrol_nodes
 
 
 def strategy_params(args: argparse.Namespace) -> dict:
-    try:
-        p = json.loads(args.strategy_params or "{}")
-    except ValueError as exc:
-        raise ValueError(f"--strategy-params: not JSON ({exc})") from None
-    if not isinstance(p, dict):
-        raise ValueError("--strategy-params: expected a JSON object")
-    return p
+    from .plans import strategy_params_json
+
+    return strategy_params_json(args.strategy_params, "--strategy-params")
 
 
 def arrival_radius(inst) -> float:

@@ -90,6 +90,19 @@ def reactive_to_plan(inst: Instance, algorithm: str, starts: dict[int, int], *, 
                 info=info or {}, algorithm=algorithm, params=dict(params or {}))
 
 
+def strategy_params_json(text: str, field: str = "params") -> dict[str, Any]:
+    """A reactive strategy's parameters from their JSON text ('' = none); ValueError naming ``field``."""
+    import json
+
+    try:
+        p = json.loads(text or "{}")
+    except ValueError as exc:
+        raise ValueError(f"{field}: not JSON ({exc})") from None
+    if not isinstance(p, dict):
+        raise ValueError(f"{field}: expected a JSON object")
+    return p
+
+
 def check_reactive_algorithm(algorithm: str, field: str = "algorithm") -> None:
     """ValueError naming ``field`` unless ``algorithm`` is one of the library's reactive strategies."""
     from .strategies import REACTIVE_ALGORITHMS

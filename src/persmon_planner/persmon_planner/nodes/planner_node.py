@@ -91,17 +91,10 @@ class PlannerNode(DescribedNode):
     def reactive_plan(self, robot_ids: list[int] | None, start_time: float) -> Plan:
         """Start vertices spread over the graph (strategies.spread_starts, ``seed``) unless ``params`` gives
         ``start`` (one vertex position per robot, in id order)."""
-        import json
-
-        from ..plans import reactive_to_plan
+        from ..plans import reactive_to_plan, strategy_params_json
         from ..strategies import spread_starts
 
-        try:
-            params = json.loads(self.params_json or "{}")
-        except ValueError as exc:
-            raise ValueError(f"params: not a JSON object ({exc})") from None
-        if not isinstance(params, dict):
-            raise ValueError("params: expected a JSON object")
+        params = strategy_params_json(self.params_json, "params")
         ids = robot_ids if robot_ids is not None else list(range(1))
         given = params.get("start")
         if given is not None:
