@@ -30,7 +30,7 @@ def test_max_gaps_by_hand():
 def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_path):
     """Simulated time goes on while a victim respawns (that outage is the point: visits made while the monitor is
     down must reach it), and a respawn costs wall seconds, so how many kills fit in 20,000 sim s depends on the
-    machine: 9 on a quiet one, 4 in a CI run at load 20.  The victims come in the order of the seed whatever
+    machine: 4 in a CI run at load 20 (the old test asked for 5).  The victims come in the order of the seed whatever
     the timing (seed 10: robot, monitor, world, robot, planner), so three kills already cover a robot, the
     monitor and the world, and three is what the test asks for."""
     tool = load_tool()
