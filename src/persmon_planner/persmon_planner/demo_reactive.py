@@ -23,22 +23,6 @@ def strategy_params(args: argparse.Namespace) -> dict:
     return strategy_params_json(args.strategy_params, "--strategy-params")
 
 
-def drawing_speed(inst) -> float:
-    """Map units per sim s at which a base covers an edge's drawing in the edge's length: the median over
-    the edges of (distance between the drawn endpoints) / length.  ir-sim drives in map units, and a
-    reactive robot does not hold, so at ir-sim's default of 1 unit per s its arrivals would follow the
-    drawing (5.7 units in 5.7 s on grid.graph, whose edges are 76 long) instead of the instance's lengths;
-    the demo gives ir-sim this ``max_speed`` so the lengths are the nominal times, as on the kinematic base.
-    1.0 when no edge has a drawn length and a positive length."""
-    import numpy as np
-
-    xy, L = inst.xy, inst.length_matrix
-    i, j = np.nonzero(~np.eye(inst.n, dtype=bool) & np.isfinite(L) & (L > 0))
-    d = np.hypot(*(xy[i] - xy[j]).T) if i.size else np.zeros(0)
-    r = d[d > 0] / L[i, j][d > 0] if i.size else np.zeros(0)
-    return float(np.median(r)) if r.size else 1.0
-
-
 def arrival_radius(inst) -> float:
     """A reactive robot leaves a vertex as soon as it has arrived, so it must not count an arrival before the
     base is there: with the default radius (0.5) a base turning back from within it would start its next goal
@@ -107,9 +91,6 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                 rp[k].update(arrival_radius=arrival_radius(inst), arrive_at_rest=True)
     base_params = {"speed_cv": float(args.speed_cv), "stop_rate": float(args.stop_rate),
                    "stop_mean": float(args.stop_mean), "engine": args.engine}
-    if args.engine == "irsim":  # lengths as nominal times (drawing_speed); then a step moves a base at most
-        v = drawing_speed(inst)    # half ir-sim's goal tolerance (0.1): at 0.075 units/s, 0.67 sim s, not 0.1
-        base_params.update(max_speed=v, step_time=min(1.0, max(0.1, 0.05 / v)))
     pace = reactive_pace(args, inst)
     specs = patrol_nodes(robots=robots, instance=inst_path, kind="reactive", algorithm=args.algorithm,
                          seed=int(getattr(args, "seed", 0) or 0),
