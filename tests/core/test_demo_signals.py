@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 
 def children(pid: int) -> set[int]:
     """Direct children of ``pid`` from /proc."""
@@ -100,3 +102,25 @@ def test_stop_order_monitor_first_recorder_last(tmp_path):
     t = {n: float(s) for n, s in got}
     assert t["persmon_robot_0"] - t["persmon_monitor"] >= 0.25  # the monitor had exited (0.3 s handler)
     assert all(p.poll() is not None for _, p in procs)
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the swallowed raise, on purpose
+def test_a_swallowed_sigterm_is_raised_again_by_the_wait_loops():
+    """A handler's raise that lands in a finaliser is only printed ("Exception ignored"), as a CI run showed
+    (the demo went on after SIGTERM); the supervising loops raise it again from what the handler noted."""
+    import gc
+
+    from persmon_planner import demo_processes as dp
+
+    dp._SIGNALLED.clear()
+
+    class Finalised:
+        def __del__(self):
+            dp._raise_terminated(signal.SIGTERM, None)  # the signal arriving while a finaliser runs
+
+    Finalised()
+    gc.collect()  # nothing propagated: Python printed "Exception ignored in ..."
+    with pytest.raises(dp._Terminated, match="SIGTERM"):
+        dp._check_signalled()
+    dp._SIGNALLED.clear()
+    dp._check_signalled()  # no signal: nothing

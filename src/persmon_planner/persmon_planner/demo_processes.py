@@ -24,6 +24,7 @@ def wait_caught_up(out: Path, stop_at: float, timeout: float) -> bool:
                 return True
         except (OSError, ValueError, KeyError, TypeError):
             pass
+        _check_signalled()
         time.sleep(0.2)
     return False
 
@@ -73,6 +74,7 @@ def wait_ready(out: Path, specs, timeout: float) -> bool:
                 and all(k in (out / "logs" / f"{n}.log").read_text() for k in key)]
         if len(done) == len(need):
             return True
+        _check_signalled()
         time.sleep(0.2)
     return False
 
@@ -176,8 +178,21 @@ class _Terminated(Exception):
     """SIGTERM/SIGHUP to the demo: unwinds like an exception so the nodes are stopped on the way out."""
 
 
+_SIGNALLED: list[str] = []  # SIGTERM/SIGHUP received (a raise from the handler can be swallowed, see below)
+
+
 def _raise_terminated(signum, frame) -> None:
-    raise _Terminated(signal.Signals(signum).name)
+    """Raise at once, and remember: the handler runs between any two bytecodes, and when that is inside a
+    finaliser or a callback Python only prints "Exception ignored" and goes on (seen in CI: the demo went
+    on running after SIGTERM); the supervising loops re-raise from :func:`_check_signalled`."""
+    _SIGNALLED.append(signal.Signals(signum).name)
+    raise _Terminated(_SIGNALLED[-1])
+
+
+def _check_signalled() -> None:
+    """Raise _Terminated if a SIGTERM/SIGHUP came and its raise was swallowed (called in the wait loops)."""
+    if _SIGNALLED:
+        raise _Terminated(_SIGNALLED[-1])
 
 
 def _sim_time(out: Path) -> float:
@@ -244,6 +259,7 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
         if dead:
             print(f"persmon demo: node(s) exited early: {dead} (see {out / 'logs'})", file=sys.stderr)
             return 1
+        _check_signalled()
         time.sleep(0.2)
     if getattr(args, "respawn", False):
         print(f"persmon demo: {len(restarts)} restarts" + (": " + ", ".join(
@@ -294,6 +310,7 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
         args.timeout = default_timeout(stop_at, speed)
     for f in ("summary.json", "visits.csv", "planner_state.json"):
         (out / f).unlink(missing_ok=True)
+    _SIGNALLED.clear()
     old_handlers = {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
     procs: list[tuple[str, subprocess.Popen]] = []
     code = 0
