@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -310,6 +311,11 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT shuts the context down between spin's ``ok()`` and the next wait set ("the given context is
+        # not valid"; seen in a node's log under load): that is the shutdown asked for, not a failure
+        if rclpy.ok():
+            raise
     except SystemExit as exc:  # a node may finish on its own (e.g. the clock's stop_at)
         code = int(exc.code or 0)
     finally:
