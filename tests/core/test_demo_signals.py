@@ -72,9 +72,63 @@ def test_sigkill_to_the_demo_leaves_no_orphan(tmp_path):
     p.kill()
     p.wait(timeout=30)
     left = wait_gone(kids)
+    who = {q: describe(q, tmp_path / "d" / "logs") for q in left}
     for q in left:  # do not leak them into the next test, but fail
         os.kill(q, signal.SIGKILL)
-    assert left == set()
+    assert left == set(), who
+
+
+def describe(pid: int, logs: Path) -> str:
+    """A survivor's command line and the end of its log (which node, and where it stood)."""
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:300]
+    except OSError:
+        return "gone"
+    tails = [f"{f.name}: {f.read_text()[-600:]}" for f in sorted(logs.glob("*.log"))
+             if f.stem.split(".")[0] in cmd]
+    return cmd + "\n" + "\n".join(tails)
+
+
+CHILD = """
+import sys, time
+import rclpy.node
+from persmon_planner.nodes.common import spin_node
+hang = sys.argv[1] == "hang"
+def on_shutdown(node):
+    print("on_shutdown", flush=True)
+    while hang:
+        time.sleep(1)
+print("up", flush=True)
+sys.exit(spin_node(lambda: rclpy.node.Node("persmon_watch_probe"), on_shutdown=on_shutdown))
+"""
+
+PARENT = """
+import os, subprocess, sys, time
+env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(os.getpid()), PERSMON_SUPERVISOR_GRACE="2")
+p = subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]], env=env, stdout=open(sys.argv[3], "w"))
+print(p.pid, flush=True)
+time.sleep(600)
+"""
+
+
+@pytest.mark.parametrize("mode", ["normal", "hang"])
+def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode):
+    """No PR_SET_PDEATHSIG here (the case of the CI run that left a node behind): the node notices that its
+    supervisor is gone and shuts down; one whose shutdown hangs is ended ``grace`` (2) s later, code 143."""
+    log = tmp_path / "child.log"
+    sup = subprocess.Popen([sys.executable, "-c", PARENT, CHILD, mode, str(log)], stdout=subprocess.PIPE, text=True)
+    child = int(sup.stdout.readline())
+    end = time.monotonic() + 60
+    while "up" not in log.read_text() and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(1.0)  # into spin
+    sup.kill()
+    sup.wait(timeout=10)
+    left = wait_gone({child}, timeout=30)
+    if left:
+        os.kill(child, signal.SIGKILL)
+    text = log.read_text()
+    assert not left and "on_shutdown" in text, text
 
 
 def test_stop_order_monitor_first_recorder_last(tmp_path):

@@ -46,6 +46,7 @@ def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("HOME", str(Path.cwd() / "out" / "home"))
+    env["PERSMON_SUPERVISOR_PID"] = str(os.getpid())  # nodes/common.watch_supervisor: no node outlives the demo
     if "AMENT_PREFIX_PATH" not in env:
         env["AMENT_PREFIX_PATH"] = sys.prefix
     return env

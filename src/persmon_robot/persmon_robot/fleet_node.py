@@ -102,6 +102,8 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+    from persmon_planner.nodes.common import watch_supervisor
+
     from .robot_node import RobotNode
 
     argv = list(sys.argv[1:] if args is None else args)
@@ -117,6 +119,7 @@ def main(args: list[str] | None = None) -> int:
     except ValueError as exc:
         p.error(str(exc))
     rclpy.init(args=["persmon-fleet", *ros])
+    watch_supervisor()
     nodes: list[RobotNode] = []
     code = 0
     executor = SingleThreadedExecutor()

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import copy
+import os
+import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -300,10 +303,46 @@ def subscribe_json(node: Node, cls: type[M] | tuple[type[M], ...], topic: str, c
     return sub
 
 
+PARENT_ENV = "PERSMON_SUPERVISOR_PID"
+
+
+def watch_supervisor(grace: float | None = None, period: float = 0.5) -> threading.Thread | None:
+    """A node started by ``persmon demo`` (``$PERSMON_SUPERVISOR_PID`` is its parent) must not outlive it.
+
+    The demo also sets PR_SET_PDEATHSIG (SIGTERM at its death), but a CI run once left a node alive 30 s after
+    the demo was SIGKILLed (which node, and why, unknown: the signal missed, or the shutdown hung).  This daemon
+    thread notices the re-parenting itself: it shuts the ROS contexts down (the node's normal way out) and, if
+    the process is still there ``grace`` s later (default ``$PERSMON_SUPERVISOR_GRACE`` or 10), ends it with
+    ``os._exit(143)`` (143 = killed by SIGTERM).  Nothing happens without the variable, or when it does not
+    name the parent (a node run by hand)."""
+    want = os.environ.get(PARENT_ENV, "")
+    if not want.isdigit() or int(want) != os.getppid():
+        return None
+    if grace is None:
+        grace = float(os.environ.get("PERSMON_SUPERVISOR_GRACE", "10"))
+
+    def run() -> None:
+        while os.getppid() == int(want):
+            time.sleep(period)
+        print(f"persmon: supervisor {want} is gone; shutting down", file=sys.stderr, flush=True)
+        try:
+            rclpy.try_shutdown()
+        except Exception:  # noqa: BLE001 - the deadline below still holds
+            pass
+        time.sleep(grace)
+        os._exit(143)
+
+    t = threading.Thread(target=run, name="persmon-supervisor-watch", daemon=True)
+    t.start()
+    return t
+
+
 def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
               on_shutdown: Callable[[Node], None] | None = None) -> int:
-    """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style)."""
+    """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style); started by the
+    demo, the node also ends when the demo is gone (:func:`watch_supervisor`)."""
     rclpy.init(args=args)
+    watch_supervisor()
     node = None
     code = 0
     try:
