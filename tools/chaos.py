@@ -139,7 +139,8 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
 
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     out.mkdir(parents=True, exist_ok=True)
-    for f in ("summary.json", "visits.csv", "planner_state.json", "restarts.json", "team.key"):
+    for f in ("summary.json", "visits.csv", "planner_state.json", "restarts.json", "team.key",
+              *(p.name for p in out.glob("robot_*_history.jsonl"))):
         (out / f).unlink(missing_ok=True)
     key = write_key(out / "team.key")
     inst = load_instance(default_instance_path())

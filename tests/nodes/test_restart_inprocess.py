@@ -123,3 +123,36 @@ def test_robot_started_while_the_team_runs_rejoins_at_the_current_time(ros):
     theirs = np.array([a for r, _, a, _, _ in vs if r == 1])
     assert len(mine) > 3 and mine.min() >= 500.0  # from the first time it heard, on its schedule
     assert theirs.min() < 500.0  # the control, started without rejoin, reports the plan's visits since t=0
+
+
+@pytest.mark.parametrize("history", [True, False])
+def test_visits_a_killed_robot_never_sent_reach_the_monitor_from_its_next_run(ros, tmp_path, history):
+    """Robot 0 waits for 5 readers (there are 2), so everything it queues stays in its outbox; SIGKILLed (paused
+    and destroyed), started again with ``rejoin`` on the same ``history_file``, it sends those visits to the
+    monitor unasked.  Control without the file: they are lost, which is what the chaos test once saw."""
+    ros.add(PlannerNode(context=ros.context))
+    out = tmp_path / "rec"
+    mon = ros.add(MonitorNode(context=ros.context, parameter_overrides=[
+        P("loss_timeout", 1e9), P("replay_period", 0.0),  # no replay request: the re-send is unasked
+        P("output_dir", str(out)), P("write_period", 0.0)]))
+    hist = [P("history_file", str(tmp_path / "robot_0_history.jsonl"))] if history else []
+    a = ros.add(RobotNode(context=ros.context, node_name="robot_0", parameter_overrides=[
+        P("robot_id", 0), P("visit_readers", 5), *hist]))
+    ros.run_clock(300.0, dt=10.0)
+    held = [v for m, _, _ in a.outbox for v in visits_of([m.data])]
+    assert a.sent == 0 and len(held) > 5 and mon.tracker is not None and len(mon.tracker) == 0
+    ros.pause(a)
+    a.destroy_node()
+    live = ros.listen(topics.VISITS, stream_qos())
+    b = ros.add(RobotNode(context=ros.context, node_name="robot_0", parameter_overrides=[
+        P("robot_id", 0), P("rejoin", True), *hist]))
+    ros.run_clock(600.0, dt=10.0, settle=lambda: not b.outbox)
+    theirs = {(r, v, a_, d) for r, v, a_, d, _ in held}
+    later = {(r, v, a_, d) for r, v, a_, d, _ in visits_of(live)}
+    want = (theirs | later) if history else later
+    ros.spin_until(lambda: len(mon.tracker) >= len(want), timeout=10 if history else 2)
+    mon.on_shutdown()  # its rows written
+    rows = [(r, v, a_, d) for r, v, a_, d, _ in read_rows(out / "visits.csv")]
+    assert len(later) > 5 and min(a_ for _, _, a_, _ in later) >= 300.0 and not theirs & later
+    assert sorted(rows) == sorted(want) and b.resend_due is False, (
+        sorted(set(want) - set(rows)), sorted(set(rows) - set(want)))

@@ -309,8 +309,8 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
     speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
     if args.timeout is None:
         args.timeout = default_timeout(stop_at, speed)
-    for f in ("summary.json", "visits.csv", "planner_state.json"):
-        (out / f).unlink(missing_ok=True)
+    for f in ("summary.json", "visits.csv", "planner_state.json", *(p.name for p in out.glob("robot_*_history.jsonl"))):
+        (out / f).unlink(missing_ok=True)  # a fresh run: no state of an earlier one is resumed or replayed
     _SIGNALLED.clear()
     old_handlers = {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
     procs: list[tuple[str, subprocess.Popen]] = []

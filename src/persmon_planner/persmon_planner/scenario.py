@@ -163,6 +163,8 @@ def patrol_nodes(
         params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))
         if kind == "reactive" and algorithm == "hpcc":  # global knowledge: the other robots read the visits too
             params["visit_readers"] += robots - 1
+        if output_dir:  # its kept visits survive its death: a respawned robot sends them again (replay.py)
+            params["history_file"] = str(Path(output_dir) / f"robot_{k}_history.jsonl")
         params.update((robot_params or {}).get(k, {}))
         ns = f"robot_{k}" if base else ""
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))

@@ -12,22 +12,75 @@ The monitor asks with a ``status`` ``replay`` on ``/persmon/replay_request`` (si
 the robot answers with ``visits`` batches of at most ``batch`` entries, always at least one (an empty batch
 says "nothing kept"), so the monitor knows every robot has answered.  Duplicates of visits the monitor
 already holds are dropped there (monitor ``VisitDedup``).
+
+A robot that is itself killed loses what it had not yet sent, or had sent to some readers and not others (a
+reliable DDS writer repeats a lost sample only while it lives: the chaos test once had 3 visits a robot made
+just before its SIGKILL reach an independent subscriber and not the monitor).  With a ``path`` the history is
+also a file, one JSON visit per line, written (flushed, not fsynced: a killed process loses nothing the kernel
+holds) as each visit is queued, before it is published; the robot started again loads it and sends what its
+previous run kept to the monitor unasked (``RobotNode``), which drops the repeats.  The file is compacted to
+the kept visits when it is loaded and whenever it holds twice as many lines as are kept (and at least 1,000).
 """
 
 from __future__ import annotations
 
+import json
+import os
 from collections import deque
+from pathlib import Path
 
-from persmon_msgs_json import Status, Visit, Visits
+from persmon_msgs_json import MessageError, Status, Visit, Visits
 
 
 class VisitHistory:
-    def __init__(self, robot: int, keep: float = 10_000.0, limit: int = 100_000, batch: int = 500) -> None:
+    """The visits of the last ``keep`` sim s (at most ``limit``), in memory and, with ``path``, in a file.
+
+    ``loaded``: the visits read back from ``path`` at construction (a previous run of this robot), oldest
+    first; lines of another robot, and a line torn by a kill mid-write, are skipped."""
+
+    def __init__(self, robot: int, keep: float = 10_000.0, limit: int = 100_000, batch: int = 500,
+                 path: str | Path | None = None) -> None:
         self.robot, self.keep, self.batch = int(robot), float(keep), max(1, int(batch))
         self.visits: deque[Visit] = deque(maxlen=max(1, int(limit)))
         self.answered = 0
+        self.path = Path(path) if path else None
+        self.loaded: list[Visit] = []
+        self._file = None
+        self._lines = 0
+        if self.path is not None and self.keep > 0:
+            self.loaded = self._read()
+            self.add(self.loaded, write=False)
+            self.loaded = list(self.visits)
+            self._compact()
 
-    def add(self, visits: list[Visit]) -> None:
+    def _read(self) -> list[Visit]:
+        try:
+            text = self.path.read_text()
+        except FileNotFoundError:
+            return []
+        out = []
+        for line in text.splitlines():
+            try:
+                v = Visit.from_doc(json.loads(line))
+            except (ValueError, MessageError):
+                continue  # torn last line (killed mid-write) or not a visit
+            if v.robot == self.robot:
+                out.append(v)
+        out.sort(key=lambda v: (v.arrive, v.depart))
+        return out
+
+    def _compact(self) -> None:
+        """Rewrite the file as the kept visits (temporary file, then rename) and append from there."""
+        if self._file is not None:
+            self._file.close()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        tmp.write_text("".join(v.to_json() + "\n" for v in self.visits))
+        os.replace(tmp, self.path)
+        self._file = open(self.path, "a")  # noqa: SIM115 - held for the node's life, closed in close()
+        self._lines = len(self.visits)
+
+    def add(self, visits: list[Visit], write: bool = True) -> None:
         """Visits as they are queued for ``/persmon/visits`` (in order); the ones older than ``keep`` go."""
         if self.keep <= 0:
             return
@@ -36,6 +89,22 @@ class VisitHistory:
             horizon = self.visits[-1].arrive - self.keep
             while self.visits and self.visits[0].arrive < horizon:
                 self.visits.popleft()
+        if write and self._file is not None and visits:
+            self._file.write("".join(v.to_json() + "\n" for v in visits))
+            self._file.flush()
+            self._lines += len(visits)
+            if self._lines >= max(1000, 2 * len(self.visits)):
+                self._compact()
+
+    def resend(self) -> list[Visits]:
+        """What the previous run kept (``loaded``), as replay batches (empty list if nothing)."""
+        vs = self.loaded
+        return [Visits(robot=self.robot, visits=vs[i:i + self.batch]) for i in range(0, len(vs), self.batch)]
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
     def answer(self, request: Status, unpublished: int = 0) -> list[Visits]:
         """The batches answering ``request`` (``data.since``: per robot id, only visits arriving later; absent:

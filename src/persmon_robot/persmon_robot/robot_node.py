@@ -60,9 +60,10 @@ class RobotNode(DescribedNode):
     each other (reactive plans' team messages, the distributed algorithm's heartbeats and tokens; see
     persmon_robot.reactive_role, which also follows ``reactive`` plans).
     Restarts (docs/reliability.md): ``replay_keep`` (sim s of visits kept for a monitor's replay request,
-    persmon_robot.replay; 0 = none); ``rejoin`` (a robot started while the team runs reports no visit before
-    the first time it hears on /clock: it rejoins its schedule there instead of reporting its plan's visits
-    from the plan's start, which a previous run of it already reported)."""
+    persmon_robot.replay; 0 = none); ``history_file`` (those visits also in this file: a robot started again
+    loads it and sends them to the monitor, which drops repeats; '' = memory only); ``rejoin`` (a robot started
+    while the team runs reports no visit before the first time it hears on /clock: it rejoins its schedule there
+    instead of reporting its plan's visits from the plan's start, which a previous run of it already reported)."""
 
     PARAM_DOCS = "robot"
 
@@ -121,7 +122,12 @@ class RobotNode(DescribedNode):
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.last_queued: tuple | None = None  # (vertex, arrive, depart) of the last visit queued
-        self.history = VisitHistory(self.robot_id, float(self.declare_parameter("replay_keep", 10_000.0).value))
+        self.history = VisitHistory(self.robot_id, float(self.declare_parameter("replay_keep", 10_000.0).value),
+                                    path=str(self.declare_parameter("history_file", "").value) or None)
+        self.resend_due = bool(self.history.loaded)
+        if self.resend_due:
+            self.get_logger().info(f"robot {self.robot_id}: {len(self.history.loaded)} visits of its previous run "
+                                   f"in {self.history.path}, up to t={self.history.loaded[-1].arrive:g}")
         self.replay_pub = self.create_publisher(String, topics.VISITS_REPLAY, stream_qos())
         subscribe_json(self, Status, topics.REPLAY_REQUEST, self.on_replay_request, stream_qos())
         self.rejoin = bool(self.declare_parameter("rejoin", False).value)
@@ -188,6 +194,26 @@ class RobotNode(DescribedNode):
                 publish_json(self, self.replay_pub, batch)
             except RCLError:  # a full queue: the monitor asks again
                 return
+
+    def destroy_node(self) -> None:
+        self.history.close()
+        super().destroy_node()
+
+    def resend_previous(self) -> None:
+        """Once a monitor is matched: what this robot's previous run kept (``history_file``), unasked, on the
+        replay topic (persmon_robot.replay: visits it was killed before sending to every reader)."""
+        from rclpy._rclpy_pybind11 import RCLError
+
+        if not self.resend_due or self.silent() or self.replay_pub.get_subscription_count() == 0:
+            return
+        try:
+            for batch in self.history.resend():
+                publish_json(self, self.replay_pub, batch)
+        except RCLError:
+            return  # a full queue: again next tick (the monitor drops the repeats)
+        self.resend_due = False
+        self.get_logger().info(f"robot {self.robot_id}: re-sent {len(self.history.loaded)} visits of its "
+                               f"previous run")
 
     def flush_reports(self) -> None:
         while self.report_box and self.report_pub.get_subscription_count() > 0:
@@ -443,6 +469,7 @@ class RobotNode(DescribedNode):
         t = now_s(self) if at is None else max(at, now_s(self))
         self.flush()
         self.flush_reports()
+        self.resend_previous()
         if self.fail_at and t >= self.fail_at:
             return  # fallen silent (failure injection)
         self.reactive.step_link(t)

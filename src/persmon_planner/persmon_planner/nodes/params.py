@@ -112,6 +112,7 @@ PARAMETERS: dict[str, str] = {
     "comm_range": "hear another robot only within this distance of their positions (0 = unlimited)",
     "arrive_at_rest": "motion base, reactive plans: count an arrival only from odometry of a base at rest",
     "replay_keep": "sim s of own visits kept for a monitor's replay request (0 = none)",
+    "history_file": "the kept visits also in this file; a robot started again sends them to the monitor ('' = none)",
     "rejoin": "started while the team runs: report no visit before the first /clock time heard (rejoin the schedule)",
     "pose_period": "wall s between poses on /robot_<k>/pose",
     "arrival_radius": "motion base: distance within which a vertex counts as reached",
