@@ -156,3 +156,33 @@ def test_visits_a_killed_robot_never_sent_reach_the_monitor_from_its_next_run(ro
     assert len(later) > 5 and min(a_ for _, _, a_, _ in later) >= 300.0 and not theirs & later
     assert sorted(rows) == sorted(want) and b.resend_due is False, (
         sorted(set(want) - set(rows)), sorted(set(rows) - set(want)))
+
+
+def test_a_monitor_started_again_before_the_plan_is_back_does_not_clobber_the_record(ros, tmp_path):
+    """The chaos test's ninth kill: monitor and planner both down; the monitor started again ticks (and, with the
+    clock stopped, writes its 'final' state) before any plan reaches it.  Its empty summary must not replace
+    the record's, or the record is moved aside instead of resumed when the planner is back."""
+    state = tmp_path / "planner_state.json"
+    planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[P("state_file", str(state))]))
+    robots = [ros.add(RobotNode(context=ros.context, node_name=f"robot_{k}", parameter_overrides=[
+        P("robot_id", k)])) for k in range(2)]
+    out = tmp_path / "rec"
+    mon_params = [P("output_dir", str(out)), P("loss_timeout", 1e9), P("report_period", 50.0),
+                  P("write_period", 0.0)]
+    a = ros.add(MonitorNode(context=ros.context, parameter_overrides=mon_params))
+    assert ros.spin_until(lambda: a.record_open and len(a.replay_answered) == 2, timeout=30)
+    ros.run_clock(300.0, dt=10.0, settle=lambda: len(a.tracker) == sum(r.sent for r in robots))
+    a.on_shutdown()
+    written = (out / "visits.csv").read_bytes()
+    for n in (a, planner):  # both killed
+        ros.pause(n)
+        n.destroy_node()
+    b = ros.add(MonitorNode(context=ros.context, parameter_overrides=mon_params))
+    ros.spin(3.0)  # ticks with no plan, the clock standing still
+    assert not b.record_open
+    ros.add(PlannerNode(context=ros.context, parameter_overrides=[P("state_file", str(state))]))
+    assert ros.spin_until(lambda: b.record_open, timeout=30)
+    b.on_shutdown()
+    s = json.loads((out / "summary.json").read_text())
+    assert not (out / "previous_0").exists()
+    assert (out / "visits.csv").read_bytes().startswith(written) and len(s["record"]["resumed"]) == 1, s["record"]

@@ -404,6 +404,11 @@ class MonitorNode(MonitorInputs, DescribedNode):
                 **self.field_metrics(now, final)}
 
     def write_outputs(self, now: float, rep: LatencyReport | None = None, final: bool = False) -> None:
+        """visits.csv, then summary.json; nothing before the record is open (:meth:`open_record`): a monitor
+        started again writing its empty state first would replace the summary that says the record there is of
+        this plan, and the record would then be moved aside instead of resumed (the chaos test's ninth kill)."""
+        if not self.record_open:
+            return
         self.last_write = time.monotonic()
         out = Path(self.output_dir)
         out.mkdir(parents=True, exist_ok=True)
