@@ -28,8 +28,11 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     save_instance(inst, path)
     out = tmp_path / "dist"
     exe = Path(sys.executable).parent / "persmon"
+    # lockstep: the token passing's computation holds simulated time back, so the moves are adopted at the same
+    # sim times on a loaded machine (a free clock under CI load let the last one come at t=1533 instead of 116)
     p = subprocess.run([str(exe), "demo", "--kind", "markov", "--distributed", "--chain-search", "--instance",
-                        str(path), "--robots", "3", "--duration", "1800", "--speed", "30", "--out", str(out),
+                        str(path), "--robots", "3", "--duration", "1800", "--speed", "30", "--pace", "lockstep",
+                        "--out", str(out),
                         "--timeout", "250"], capture_output=True, text=True, timeout=400)
     assert p.returncode == 0, p.stdout + p.stderr
     s = json.loads((out / "summary.json").read_text())
