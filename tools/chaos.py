@@ -132,16 +132,14 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
               window: float = 200.0, quiet: bool = False) -> dict:
     """Run the chaos; returns kills, restarts, the published visits, the monitor's rows and summary, checks."""
     from persmon_msgs_json.auth import write_key
-    from persmon_planner.demo_processes import launch, respawn, stop, wait_caught_up, wait_ready
+    from persmon_planner.demo_processes import fresh_run, launch, respawn, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
     from persmon_planner.scenario import default_instance_path, patrol_nodes
     from persmon_planner.visit_log import read_rows
 
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     out.mkdir(parents=True, exist_ok=True)
-    for f in ("summary.json", "visits.csv", "planner_state.json", "restarts.json", "team.key",
-              *(p.name for p in out.glob("robot_*_history.jsonl"))):
-        (out / f).unlink(missing_ok=True)
+    fresh_run(out, ("restarts.json", "team.key"))
     key = write_key(out / "team.key")
     inst = load_instance(default_instance_path())
     specs = patrol_nodes(robots=robots, algorithm="orienteering-greedy", speed=speed, stop_at=duration,

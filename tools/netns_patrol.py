@@ -344,12 +344,11 @@ def check_ring(inst, logs: dict[int, list[dict]], robots: list[int], restore_t: 
 
 def run_partition(a, inst, out: Path, cut: list[int], clean: bool) -> tuple[int, dict]:
     """One distributed Markov run; ``clean``: no cut, and it stops once the ring has converged."""
-    from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready
+    from persmon_planner.demo_processes import _sim_time, fresh_run, stop, wait_caught_up, wait_ready
     from persmon_planner.scenario import patrol_nodes
 
     out.mkdir(parents=True, exist_ok=True)
-    for f in ["summary.json", "visits.csv", "planner_state.json", *[x.name for x in out.glob("agent_r*.jsonl")]]:
-        (out / f).unlink(missing_ok=True)
+    fresh_run(out, ("agent_r*.jsonl",))  # an attempt again in the same directory resumes nothing of the last
     rp = {k: {"agent_log": str(out / f"agent_r{k}.jsonl")} for k in range(a.robots)}
     specs = patrol_nodes(robots=a.robots, instance=a.instance, kind="markov", algorithm="regions", speed=a.speed,
                          stop_at=a.duration,
@@ -543,15 +542,14 @@ def main(argv: list[str] | None = None) -> int:
     a.cut_at = a.cut_at if a.cut_at is not None else (1.0 if part else 200.0)
     if part:
         return partition_main(a)
-    from persmon_planner.demo_processes import _sim_time, stop, wait_caught_up, wait_ready
+    from persmon_planner.demo_processes import _sim_time, fresh_run, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
     from persmon_planner.scenario import default_instance_path, patrol_nodes
 
     cut = a.robots - 1 if a.cut_robot is None else a.cut_robot
     out = Path(a.out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    for f in ("summary.json", "visits.csv", "planner_state.json"):  # a new run: no record or plan to resume
-        (out / f).unlink(missing_ok=True)
+    fresh_run(out)  # a new run: no record, plan or kept visits to resume
     inst = load_instance(default_instance_path())
     specs = patrol_nodes(robots=a.robots, algorithm=a.algorithm, speed=a.speed, stop_at=a.duration,
                          output_dir=str(out), report_period=10.0,

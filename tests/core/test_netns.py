@@ -14,22 +14,29 @@ sys.path.insert(0, str(SCRIPT.parent))
 from netns_patrol import SKIP, unavailable  # noqa: E402
 
 
-def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
+def run_script(args: list[str], timeout: float) -> tuple[subprocess.Popen, str, str]:
+    """tools/netns_patrol.py with ``args``; a skip where namespaces are unavailable (here or in the script),
+    a failure with its output on a timeout (SIGTERM first: the script stops the nodes and removes the links)."""
     why = unavailable()
     if why:
         pytest.skip(f"network namespaces unavailable: {why}")
-    # the script's defaults: 3 robots at 100x for 2200 sim s, robot 2's link cut from t = 200 to 1200
-    # (about 30 wall s); on a timeout SIGTERM lets it stop the nodes and remove the links
-    p = subprocess.Popen([sys.executable, str(SCRIPT), "--out", str(tmp_path / "netns"), "--timeout", "150"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    p = subprocess.Popen([sys.executable, str(SCRIPT), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=dict(os.environ))
     try:
-        stdout, stderr = p.communicate(timeout=240)
+        stdout, stderr = p.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         p.terminate()
         stdout, stderr = p.communicate(timeout=60)
-        pytest.fail("netns_patrol.py timed out:\n" + stdout + stderr)
+        pytest.fail(f"netns_patrol.py {' '.join(args)} timed out:\n" + stdout + stderr)
     if p.returncode == SKIP:
         pytest.skip(stdout.strip())
+    return p, stdout, stderr
+
+
+def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
+    # the script's defaults: 3 robots at 100x for 2200 sim s, robot 2's link cut from t = 200 to 1200
+    # (about 30 wall s)
+    p, stdout, stderr = run_script(["--out", str(tmp_path / "netns"), "--timeout", "150"], timeout=240)
     # the script checks each claim against the monitor's summary and its own recomputation from visits.csv
     for claim in ("robot lost after the cut", "re-planned for the rest",
                   "latencies meet the new plan until the restore",
@@ -44,20 +51,8 @@ def test_partition_of_two_robots_of_a_distributed_markov_team(tmp_path):
     conditions are in simulated time or explicit progress (the cut waits for an adopted move and no
     convergence; the clean run stops at the ring's convergence; the end is the clock's stop_at); only the
     cut's length is wall time, since DDS's leases are.  About 90-120 wall s: a clean run, then the partition."""
-    why = unavailable()
-    if why:
-        pytest.skip(f"network namespaces unavailable: {why}")
-    p = subprocess.Popen([sys.executable, str(SCRIPT), "--scenario", "partition", "--clean",
-                          "--out", str(tmp_path / "part"), "--timeout", "200"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-    try:
-        stdout, stderr = p.communicate(timeout=420)
-    except subprocess.TimeoutExpired:
-        p.terminate()
-        stdout, stderr = p.communicate(timeout=60)
-        pytest.fail("netns_patrol.py --scenario partition timed out:\n" + stdout + stderr)
-    if p.returncode == SKIP:
-        pytest.skip(stdout.strip())
+    p, stdout, stderr = run_script(["--scenario", "partition", "--clean", "--out", str(tmp_path / "part"),
+                                    "--timeout", "200"], timeout=420)
     for claim in ("clean run: the ring converged", "every visit published reached the monitor",
                   "every (generation, robot, version) names one chain in every robot's log",
                   "no move applied on one side only", "the ring converged after the restore"):

@@ -57,3 +57,15 @@ def test_without_a_path_nothing_is_written_and_nothing_loaded(tmp_path):
     h = VisitHistory(0, keep=50.0)
     h.add(visits(0, [1.0, 2.0]))
     assert h.loaded == [] and h.resend() == [] and list(tmp_path.iterdir()) == []
+
+
+def test_a_fresh_run_in_the_same_directory_resumes_nothing(tmp_path):
+    """demo_processes.fresh_run: what a restart would resume goes (a netns_patrol attempt again in its directory
+    once re-sent the robots' visits of the attempt before); the run's other files stay."""
+    from persmon_planner.demo_processes import fresh_run
+
+    for f in ("summary.json", "visits.csv", "planner_state.json", "robot_0_history.jsonl", "robot_12_history.jsonl",
+              "agent_r0.jsonl", "patrol.png", "instance.json"):
+        (tmp_path / f).write_text("x")
+    fresh_run(tmp_path, ("agent_r*.jsonl",))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["instance.json", "patrol.png"]

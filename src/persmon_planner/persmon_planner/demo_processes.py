@@ -300,6 +300,20 @@ def respawn(dead: list[str], specs, out: Path, procs: list[tuple[str, subprocess
         pass
 
 
+RUN_STATE = ("summary.json", "visits.csv", "planner_state.json", "robot_*_history.jsonl")
+
+
+def fresh_run(out: Path, extra: tuple[str, ...] = ()) -> None:
+    """Delete what a run leaves in ``out`` for a restart to resume (the monitor's record, the planner's plan in
+    force, the robots' kept visits; ``extra``: more names or globs), so that a new run in the same directory
+    resumes nothing of an earlier one (docs/reliability.md).  ``persmon demo``, tools/chaos.py and
+    tools/netns_patrol.py call it before each new run (the launch file does not: a second launch on the same
+    ``output_dir`` resumes, as respawn:=true needs)."""
+    for pattern in (*RUN_STATE, *extra):
+        for f in out.glob(pattern):
+            f.unlink(missing_ok=True)
+
+
 def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tuple[int, dict | None]:
     """Start the nodes (the clock last, once the others hold the plan), run until the clock's
     ``stop_at``, optionally kill a robot on the way, stop everything.  Returns the exit code and
@@ -309,8 +323,7 @@ def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tu
     speed = float(next(s for s in specs if s.executable == "clock").parameters["speed"])
     if args.timeout is None:
         args.timeout = default_timeout(stop_at, speed)
-    for f in ("summary.json", "visits.csv", "planner_state.json", *(p.name for p in out.glob("robot_*_history.jsonl"))):
-        (out / f).unlink(missing_ok=True)  # a fresh run: no state of an earlier one is resumed or replayed
+    fresh_run(out)
     _SIGNALLED.clear()
     old_handlers = {sig: signal.signal(sig, _raise_terminated) for sig in (signal.SIGTERM, signal.SIGHUP)}
     procs: list[tuple[str, subprocess.Popen]] = []
