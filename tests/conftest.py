@@ -94,6 +94,19 @@ def pytest_configure(config) -> None:
             "PERSMON_ALLOW_STALE=1 skips this check")
 
 
+# ----------------------------------------------------------------------------- the heaviest tests first
+def pytest_collection_modifyitems(config, items) -> None:
+    """Tests marked ``heavy(seconds)`` first, the longest first, the rest in their order (a stable sort).
+    pytest-xdist hands work out in collection order as workers free up, so a two-minute test collected
+    last would run alone at the end while the other workers idle; started first, the short tests fill in
+    around it (longest-processing-time-first scheduling)."""
+    def cost(item) -> float:
+        m = item.get_closest_marker("heavy")
+        return -float(m.args[0]) if m is not None and m.args else 0.0
+
+    items.sort(key=cost)
+
+
 # ----------------------------------------------------------------------------- ROS domain per test
 DOMAINS = range(101, 231)  # 0-232 are valid on Linux; 0-100 left to hand-run demos and `make demo`
 _next_domain = [os.getpid() % len(DOMAINS)]

@@ -56,6 +56,7 @@ def genuine_rows(texts: list[str]) -> list[tuple]:
     return out
 
 
+@pytest.mark.heavy(43)
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("auth", [True, False], ids=["default-key", "control-no-auth"])
 def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, auth):

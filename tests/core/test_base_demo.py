@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from persmon_msgs_json import Plan
 from persmon_planner.instance import load_instance
@@ -18,6 +19,7 @@ from persmon_planner.scenario import default_instance_path
 from persmon_robot.motion import WalkMotion
 
 
+@pytest.mark.heavy(54)
 def test_base_demo_runs_end_to_end(tmp_path):
     out = tmp_path / "demo"
     exe = Path(sys.executable).parent / "persmon"
@@ -46,7 +48,7 @@ def test_base_demo_runs_end_to_end(tmp_path):
 def _violations(out: Path, *extra: str) -> tuple[int, int]:
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--motion", "base", "--speed-cv", "0.2", "--duration", "1200",
-                        "--speed", "60", "--pace", "lockstep", "--window", "5", "--out", str(out),
+                        "--speed", "120", "--pace", "lockstep", "--window", "5", "--out", str(out),
                         "--timeout", "240", *extra],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -56,6 +58,7 @@ def _violations(out: Path, *extra: str) -> tuple[int, int]:
     return int(m.group(1)), int(m.group(2))
 
 
+@pytest.mark.heavy(109)
 def test_risk_plan_has_fewer_violations_on_the_same_noisy_bases(tmp_path):
     """Issue 9: the same noisy run (speed_cv 0.2, the same base seeds) with a plan made by
     ``--risk 0.05`` has fewer gaps over r(v) than the plan for exact travel.  Over 1200 sim s the
@@ -65,7 +68,8 @@ def test_risk_plan_has_fewer_violations_on_the_same_noisy_bases(tmp_path):
     monitor dropped its robot from the plan; robots now report progress from their base's
     odometry, tests/core/test_schedule_keeper_liveness.py.)  The clock is lockstep (window 5 sim s):
     a robot waiting for its base's late odometry holds time back instead of falling behind, so neither
-    run depends on how loaded the machine is (the base reports each arrival at its exact time)."""
+    run depends on how loaded the machine is (the base reports each arrival at its exact time), nor on the
+    speed: 60x and 120x both gave 7 of 213 and 0 of 137 (71 and 53 wall s)."""
     plain, n_plain = _violations(tmp_path / "plain")
     risk, n_risk = _violations(tmp_path / "risk", "--risk", "0.05")
     print(f"exact-travel plan: {plain} of {n_plain} gaps over r(v); --risk 0.05: {risk} of {n_risk}")

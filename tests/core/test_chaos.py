@@ -26,6 +26,7 @@ def test_max_gaps_by_hand():
     assert tool.max_gaps(["a", "b", "c"], visits) == {"a": 2.0, "b": None, "c": None}
 
 
+@pytest.mark.heavy(126)
 @pytest.mark.timeout(900)
 def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_path):
     """Simulated time goes on while a victim respawns (that outage is the point: visits made while the monitor is

@@ -55,6 +55,7 @@ def test_plans_that_do_not_fit_are_refused_naming_the_field(tmp_path):
     assert p.returncode != 0 and "robots: empty" in p.stdout + p.stderr
 
 
+@pytest.mark.heavy(57)
 @pytest.mark.timeout(400)
 def test_demo_runs_a_walk_plan_file_and_a_markov_plan_file(tmp_path):
     inst = load_instance(default_instance_path())
@@ -86,6 +87,7 @@ def test_demo_runs_a_walk_plan_file_and_a_markov_plan_file(tmp_path):
     assert s["visits"] > 0
 
 
+@pytest.mark.heavy(44)
 @pytest.mark.timeout(300)
 def test_demo_runs_a_reactive_plan_file_and_refuses_an_unknown_strategy(tmp_path):
     """A reactive plan (strategy, parameters, start vertices) runs as written: the plan the team ran is the

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy.stats import chi2
 
 from persmon_msgs_json import Plan
@@ -22,6 +23,7 @@ from persmon_planner.stochastic.objective import as_model
 from persmon_planner.stochastic.simulate import monte_carlo
 
 
+@pytest.mark.heavy(106)
 def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     inst = random_stochastic_instance(20, seed=1)  # 4.9.1's construction
     path = tmp_path / "s20.json"
@@ -29,9 +31,10 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     out = tmp_path / "dist"
     exe = Path(sys.executable).parent / "persmon"
     # lockstep: the token passing's computation holds simulated time back, so the moves are adopted at the same
-    # sim times on a loaded machine (a free clock under CI load let the last one come at t=1533 instead of 116)
+    # sim times on a loaded machine (a free clock under CI load let the last one come at t=1533 instead of 116);
+    # and so 60x gives the same run as 30x (the same f, moves and transitions), in 45 wall s instead of 75
     p = subprocess.run([str(exe), "demo", "--kind", "markov", "--distributed", "--chain-search", "--instance",
-                        str(path), "--robots", "3", "--duration", "1800", "--speed", "30", "--pace", "lockstep",
+                        str(path), "--robots", "3", "--duration", "1800", "--speed", "60", "--pace", "lockstep",
                         "--out", str(out),
                         "--timeout", "250"], capture_output=True, text=True, timeout=400)
     assert p.returncode == 0, p.stdout + p.stderr

@@ -72,6 +72,7 @@ def test_lib_executable_runs_the_node(tmp_path):
 
 @pytest.mark.skipif(shutil.which("colcon") is None and not (Path(sys.prefix) / "bin/colcon").exists(),
                     reason="colcon not installed")
+@pytest.mark.heavy(50)
 @pytest.mark.xdist_group("machine")  # a full colcon build: beside the other whole-machine tests, not with them
 def test_colcon_build(tmp_path, root):
     colcon = shutil.which("colcon") or str(Path(sys.prefix) / "bin/colcon")

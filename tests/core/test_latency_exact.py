@@ -146,6 +146,7 @@ def _reference_max_gaps(doc, inst, walks, t_from, t_to):
                      for v in range(g.n)])
 
 
+@pytest.mark.heavy(50)
 def test_incommensurate_periods_fall_back_to_a_window_the_reference_confirms():
     """The fallback of ``latency`` for periods without a common period (or one over 200 Tmax).
 

@@ -33,6 +33,7 @@ def run_script(args: list[str], timeout: float) -> tuple[subprocess.Popen, str, 
     return p, stdout, stderr
 
 
+@pytest.mark.heavy(39)
 def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
     # the script's defaults: 3 robots at 100x for 2200 sim s, robot 2's link cut from t = 200 to 1200
     # (about 30 wall s)
@@ -45,6 +46,7 @@ def test_cut_link_robot_is_lost_replanned_back_and_no_visit_is_lost(tmp_path):
     assert p.returncode == 0, stdout + stderr
 
 
+@pytest.mark.heavy(98)
 def test_partition_of_two_robots_of_a_distributed_markov_team(tmp_path):
     """Issue 23, "Bad networks": the links of robots 2 and 3 of a distributed Markov team (token passing,
     Algorithm 6) go down at once for 30 wall s while the token circulates, then come back.  The script's

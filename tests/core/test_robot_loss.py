@@ -18,6 +18,7 @@ from persmon_planner.scenario import default_instance_path
 WINDOW = 10.0  # lockstep window of the killed-robot run (sim s)
 
 
+@pytest.mark.heavy(52)
 def test_killed_robot_is_detected_and_the_patrol_recovers(tmp_path):
     """A lockstep clock (window W) makes the detection bound independent of the machine's load: until the
     monitor declares robot 2 lost it counts the robot's visits as not yet held, so the progress it reports
@@ -56,6 +57,7 @@ def test_killed_robot_is_detected_and_the_patrol_recovers(tmp_path):
     assert "after re-plan" in p.stdout
 
 
+@pytest.mark.heavy(60)
 def test_killed_robot_in_a_distributed_markov_team(tmp_path):
     """4.9.1 instance, 3 robots improving their chains by token passing; robot 2's process is killed after
     they converged.  The planner re-assigns its vertices (4.7.2 additions) starting from the chains the

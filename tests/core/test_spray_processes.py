@@ -76,6 +76,7 @@ def hostile_documents(ids: list) -> dict[str, list[str]]:
     return out
 
 
+@pytest.mark.heavy(43)
 @pytest.mark.timeout(400)
 def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     key = write_key(tmp_path / "team.key")

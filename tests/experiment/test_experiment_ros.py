@@ -32,6 +32,7 @@ def same_visits(out, a: str, b: str) -> None:
         assert x[:2] == y[:2] and x[2] == pytest.approx(y[2], abs=1e-6) and x[3] == pytest.approx(y[3], abs=1e-6)
 
 
+@pytest.mark.heavy(66)
 def test_ros_sigint_resume_and_walks_identical_to_sim(maps, tmp_path):
     """2 maps x 2 algorithms x 1 team size x 1 seed (4 demos: the 16-cell version is the sim engine's)."""
     cfg = write_config(tmp_path / "c.yaml", {
@@ -85,6 +86,7 @@ def test_ros_base_noise_identical_to_sim(maps, tmp_path):
     same_visits(out, by_params(out, "sim")[k], by_params(out, "ros")[k])
 
 
+@pytest.mark.heavy(49)
 def test_ros_reactive_agrees_with_sim(maps, tmp_path):
     cfg = write_config(tmp_path / "c.yaml", {
         "maps": str(maps / "cumberland.graph"), "algorithms": ["hcr", "dtag"], "robots": 3, "seeds": 0,

@@ -54,6 +54,7 @@ def start_team(ros, *estimator_params: Parameter):
     return inst, robots, world, monitor, status, settle
 
 
+@pytest.mark.heavy(47)
 def test_policies_follow_a_change_of_arrival_rates(ros):
     # psi only: at rarely visited vertices only psi E[L] is identified (GapEstimator's docstring)
     inst, robots, world, monitor, status, drained = start_team(ros, P("estimate_threshold", 0.5),
