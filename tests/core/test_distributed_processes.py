@@ -30,11 +30,13 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     save_instance(inst, path)
     out = tmp_path / "dist"
     exe = Path(sys.executable).parent / "persmon"
-    # lockstep: the token passing's computation holds simulated time back, so the moves are adopted at the same
-    # sim times on a loaded machine (a free clock under CI load let the last one come at t=1533 instead of 116);
-    # and so 60x gives the same run as 30x (the same f, moves and transitions), in 45 wall s instead of 75
+    # The protocol's timeouts are simulated seconds (reply 5, token 30), so on a loaded machine, where a message
+    # takes longer in wall time, more tokens time out and are regenerated and the ring searches longer: quiet, 16
+    # moves in 7 rounds, the last at t=116; in CI runs the last at t=1533 (free clock, 30x) and at t=1774 (35 moves
+    # in 14 rounds; lockstep at 60x, which shortens every timeout in wall time).  Lockstep (computation holds time
+    # back) at 40x, 2400 sim s, and each robot tested from its own last change below.
     p = subprocess.run([str(exe), "demo", "--kind", "markov", "--distributed", "--chain-search", "--instance",
-                        str(path), "--robots", "3", "--duration", "1800", "--speed", "60", "--pace", "lockstep",
+                        str(path), "--robots", "3", "--duration", "2400", "--speed", "40", "--pace", "lockstep",
                         "--out", str(out),
                         "--timeout", "250"], capture_output=True, text=True, timeout=400)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -71,16 +73,24 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
     print(f"agreed chains: worst mean first-passage {H:.0f}; f by simulation {mc.f:.4f} +- {mc.f_se:.4f} "
           f"(reported {final['f']:.4f})")
     assert abs(mc.f - final["f"]) <= 4 * mc.f_se + 1e-3 * final["f"], (mc.f, mc.f_se, final["f"])
-    # what the robots actually ran, from their recorded visits once the last change has taken effect
-    # (switch delay, then at most a diameter of transit): each robot stays on its agreed vertex set and its
-    # transitions out of each vertex follow the agreed chain's row (G-test of the transition counts against
-    # the chain, all rows with >= 20 departures pooled; a transition the chain forbids fails outright)
-    settle = final["time"] + 10.0 + float(inst.distance.max()) + 1.0
+    # what the robots actually ran, from their recorded visits once the last change of each robot's chain has
+    # taken effect (switch delay, then at most a diameter of transit; a move changes two robots' chains): each
+    # robot stays on its agreed vertex set and its transitions out of each vertex follow the agreed chain's row
+    # (G-test of the transition counts against the chain, all rows with >= 20 departures pooled; a transition
+    # the chain forbids fails outright)
+    changed: dict[int, float] = {}
+    before = None
+    for e in dist["objective"]:
+        now = {int(r): (e["partition"][r], e["chains"][r]) for r in e["partition"]}
+        changed.update({r: e["time"] for r, c in now.items() if before is None or before.get(r) != c})
+        before = now
+    settle = {r: t + 10.0 + float(inst.distance.max()) + 1.0 for r, t in changed.items()}
     seq: dict[int, list[int]] = {}
     with open(out / "visits.csv") as fh:
         for row in csv.DictReader(fh):
-            if float(row["arrive"]) >= settle:
-                seq.setdefault(int(row["robot"]), []).append(inst.idx(row["vertex"]))
+            r = int(row["robot"])
+            if float(row["arrive"]) >= settle[r]:
+                seq.setdefault(r, []).append(inst.idx(row["vertex"]))
     G, df, tested = 0.0, 0, 0
     for rid, pol in agreed.items():
         mine = pol.vertices
@@ -104,8 +114,9 @@ def test_distributed_run_reaches_the_centralised_ascent(tmp_path):
             df += int(supp.sum()) - 1
             tested += int(n_a)
     p_value = float(chi2.sf(G, df)) if df else 1.0
-    print(f"visits after t={settle:g}: {tested} transitions in rows with >= 20 departures; G = {G:.1f} on {df} "
-          f"degrees of freedom, p = {p_value:.3g}")
+    after = {r: round(t) for r, t in settle.items()}
+    print(f"visits after t = {after} (per robot): {tested} transitions in rows with >= 20 departures; "
+          f"G = {G:.1f} on {df} degrees of freedom, p = {p_value:.3g}")
     assert tested >= 500 and df >= 3, (tested, df)
     assert p_value > 1e-4, (G, df)
     assert (out / "partition.png").stat().st_size > 10_000
