@@ -32,9 +32,13 @@ class DetectionLedger:
         self.first: dict[Any, tuple[int, float]] = {}  # event id -> (position, first report time)
         self.reports = 0
         self.truth: dict[int, int] = {}  # event id -> row of the truth arrays
-        self._rows: list[tuple[int, float, float]] = []  # (position, start, duration)
-        self._hit: list[bool] = []  # per row: reported
-        self._arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        # the truth's rows in arrays grown by doubling (rebuilding them from a list at every summary made a long
+        # run quadratic: 11 % of an in-process online test): position, start, duration, reported
+        self._n = 0
+        self._pos = np.zeros(0, dtype=np.int64)
+        self._start = np.zeros(0)
+        self._dur = np.zeros(0)
+        self._hit = np.zeros(0, dtype=bool)
         self.truth_to: float | None = None
 
     @property
@@ -53,8 +57,17 @@ class DetectionLedger:
             row = self.truth.get(event) if old is None else None
             if row is not None:
                 self._hit[row] = True
-                self._arrays = None
         return new
+
+    def _grow(self, need: int) -> None:
+        cap = max(16, 2 * len(self._pos))
+        while cap < need:
+            cap *= 2
+        for name in ("_pos", "_start", "_dur", "_hit"):
+            old = getattr(self, name)
+            new = np.zeros(cap, dtype=old.dtype)
+            new[:self._n] = old[:self._n]
+            setattr(self, name, new)
 
     def add_truth(self, since: float, until: float, rate: float, events: list[tuple[int, int, float, float]]) -> None:
         """A window of the world's truth: ``events`` as ``(id, position, start, duration)``."""
@@ -62,20 +75,21 @@ class DetectionLedger:
             self.start = float(since)
         self.rate = float(rate)
         self.truth_to = max(self.truth_to or since, float(until))
+        if self._n + len(events) > len(self._pos):
+            self._grow(self._n + len(events))
         for eid, pos, st, du in events:
             if int(eid) in self.truth:
                 continue
-            self.truth[int(eid)] = len(self._rows)
-            self._rows.append((int(pos), float(st), float(du)))
-            self._hit.append(int(eid) in self.first)
-        self._arrays = None
+            k = self._n
+            self.truth[int(eid)] = k
+            self._pos[k], self._start[k], self._dur[k] = int(pos), float(st), float(du)
+            self._hit[k] = int(eid) in self.first
+            self._n += 1
 
     def truth_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The truth as arrays: positions, starts, durations, reported (cached until something changes)."""
-        if self._arrays is None:
-            rec = np.array(self._rows, dtype=float).reshape(-1, 3)
-            self._arrays = rec[:, 0].astype(int), rec[:, 1], rec[:, 2], np.array(self._hit, dtype=bool)
-        return self._arrays
+        """The truth as arrays: positions, starts, durations, reported (views: valid until the next change)."""
+        n = self._n
+        return self._pos[:n], self._start[:n], self._dur[:n], self._hit[:n]
 
     def detections(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions and first-report times of every reported event, in time order."""
