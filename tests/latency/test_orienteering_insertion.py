@@ -157,3 +157,7 @@ def test_two_opt_equals_reference(seed):
         got = orm._two_opt_path(D, path)
         assert got == ref_two_opt(D, path)
         assert orm.path_length(D, got) <= orm.path_length(D, path) + 1e-12
+        # symmetric only to rounding (what is_symmetric accepts): the masked branch, not the mirrored one
+        Dn = D + 1e-12 * np.triu(rng.random(D.shape), 1)
+        assert not np.array_equal(Dn, Dn.T)
+        assert orm._two_opt_path(Dn, path) == ref_two_opt(Dn, path)

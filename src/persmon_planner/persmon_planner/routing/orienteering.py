@@ -235,25 +235,38 @@ def _drop_start(top: tuple[np.ndarray, np.ndarray], k: int, c: np.ndarray) -> tu
 def _two_opt_path(D: np.ndarray, path: list[int]) -> list[int]:
     """2-opt with both ends fixed (reverses interior segments; for symmetric D), best move first.
 
-    Works on the path's own distance matrix in path order (gains are two shifted slices of it).
+    Works on the path's own distance matrix in path order (gains are two shifted slices of it), in
+    buffers reused across moves: a reversal of positions i+1..j reverses those rows and columns of the
+    matrix in place (2 (j - i) n copies, not an n^2 gather), and on an exactly symmetric matrix the gain
+    matrix is symmetric, so the lower triangle needs no mask (its first maximum in row order is the
+    upper triangle's).  The same moves, in the same order, as recomputing everything each time
+    (tests/latency/test_orienteering_insertion.py); at n = 5000 it was 22 of the planner's 53 s.
     """
     n = len(path)
     if n < 4:
         return list(path)
     p = np.array(path)
     M = D[np.ix_(p, p)]  # M[x, y] = D[p_x, p_y] in path order, kept in that order below
-    lower = np.tril(np.ones((n - 1, n - 1), dtype=bool))
+    exact = bool(np.array_equal(M, M.T))
+    upper = None if exact else np.triu(np.ones((n - 1, n - 1)), 1)
+    gain = np.empty((n - 1, n - 1))
     while True:
         # gain of reversing positions i+1..j: D[a_i,b_i] + D[a_j,b_j] - D[a_i,a_j] - D[b_i,b_j]
         d_ab = np.diagonal(M, 1)
-        gain = d_ab[:, None] + d_ab[None, :] - M[:-1, :-1] - M[1:, 1:]
-        gain[lower] = 0.0
+        np.add(d_ab[:, None], d_ab[None, :], out=gain)
+        np.subtract(gain, M[:-1, :-1], out=gain)
+        np.subtract(gain, M[1:, 1:], out=gain)
+        if exact:
+            np.fill_diagonal(gain, 0.0)
+        else:
+            gain *= upper
         i, j = np.unravel_index(int(np.argmax(gain)), gain.shape)
+        i, j = min(i, j), max(i, j)
         if not gain[i, j] > 1e-9:
             break
-        seg = np.r_[0:i + 1, j:i:-1, j + 1:n]
-        p = p[seg]
-        M = M[seg][:, seg]
+        p[i + 1:j + 1] = p[i + 1:j + 1][::-1].copy()
+        M[i + 1:j + 1] = M[i + 1:j + 1][::-1].copy()
+        M[:, i + 1:j + 1] = M[:, i + 1:j + 1][:, ::-1].copy()
     return [int(v) for v in p]
 
 
