@@ -49,17 +49,24 @@ def max_gaps(inst, visits) -> dict[str, float]:
     return out
 
 
-def test_killed_monitor_resumes_its_record_and_gets_the_visits_made_while_it_was_down(ros, tmp_path):
-    ros.add(PlannerNode(context=ros.context))
+def recorded_team(ros, tmp_path, until: float, planner_params=(), robot_params=()):
+    """A planner, two robots and a monitor recording in ``tmp_path/rec`` up to ``until`` sim s, every visit in.
+    Returns the robots, the record's folder, the monitor's parameters and the monitor."""
+    planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=list(planner_params)))
     robots = [ros.add(RobotNode(context=ros.context, node_name=f"robot_{k}", parameter_overrides=[
-        P("robot_id", k), P("visit_batch", 5)])) for k in range(2)]
-    sent = ros.listen(topics.VISITS, stream_qos())  # what the robots published, heard independently
+        P("robot_id", k), *robot_params])) for k in range(2)]
     out = tmp_path / "rec"
     mon_params = [P("output_dir", str(out)), P("loss_timeout", 1e9), P("report_period", 50.0),
                   P("write_period", 0.0)]
     a = ros.add(MonitorNode(context=ros.context, parameter_overrides=mon_params))
     assert ros.spin_until(lambda: a.record_open and len(a.replay_answered) == 2, timeout=30)
-    ros.run_clock(400.0, dt=10.0, settle=lambda: len(a.tracker) == sum(r.sent for r in robots))
+    ros.run_clock(until, dt=10.0, settle=lambda: len(a.tracker) == sum(r.sent for r in robots))
+    return planner, robots, out, mon_params, a
+
+
+def test_killed_monitor_resumes_its_record_and_gets_the_visits_made_while_it_was_down(ros, tmp_path):
+    sent = ros.listen(topics.VISITS, stream_qos())  # what the robots published, heard independently
+    _, robots, out, mon_params, a = recorded_team(ros, tmp_path, 400.0, robot_params=[P("visit_batch", 5)])
     written = (out / "visits.csv").read_bytes()
     ros.pause(a)  # killed: no shutdown hook, what it held but had not written is gone
     a.destroy_node()
@@ -163,15 +170,7 @@ def test_a_monitor_started_again_before_the_plan_is_back_does_not_clobber_the_re
     clock stopped, writes its 'final' state) before any plan reaches it.  Its empty summary must not replace
     the record's, or the record is moved aside instead of resumed when the planner is back."""
     state = tmp_path / "planner_state.json"
-    planner = ros.add(PlannerNode(context=ros.context, parameter_overrides=[P("state_file", str(state))]))
-    robots = [ros.add(RobotNode(context=ros.context, node_name=f"robot_{k}", parameter_overrides=[
-        P("robot_id", k)])) for k in range(2)]
-    out = tmp_path / "rec"
-    mon_params = [P("output_dir", str(out)), P("loss_timeout", 1e9), P("report_period", 50.0),
-                  P("write_period", 0.0)]
-    a = ros.add(MonitorNode(context=ros.context, parameter_overrides=mon_params))
-    assert ros.spin_until(lambda: a.record_open and len(a.replay_answered) == 2, timeout=30)
-    ros.run_clock(300.0, dt=10.0, settle=lambda: len(a.tracker) == sum(r.sent for r in robots))
+    planner, _, out, mon_params, a = recorded_team(ros, tmp_path, 300.0, planner_params=[P("state_file", str(state))])
     a.on_shutdown()
     written = (out / "visits.csv").read_bytes()
     for n in (a, planner):  # both killed
