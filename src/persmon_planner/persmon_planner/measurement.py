@@ -197,7 +197,10 @@ class VisitFiles:
 
 class EndHold:
     """The run's end (``stop_at`` sim s; 0 = none): :meth:`due` is True once, when simulated time has stood
-    there for ``hold`` wall s (the last visits in), so the final report goes out while rclpy can publish."""
+    there for ``hold`` wall s (the last visits in), so the final report goes out while rclpy can publish.
+    :meth:`touch` (a detection report received) restarts the hold once time is there: the reports come two
+    hops after the visits (world, robot), and under CI load half of them once arrived after a final report
+    sent 0.5 s after stop_at, so that report and summary.json disagreed."""
 
     def __init__(self, stop_at: float, hold: float) -> None:
         self.stop_at, self.hold = float(stop_at), float(hold)
@@ -213,3 +216,10 @@ class EndHold:
         self.since = t_wall if self.since is None else self.since
         self.sent = t_wall - self.since >= self.hold
         return self.sent
+
+    def touch(self) -> None:
+        """Something the final report counts arrived: wait ``hold`` wall s more (only once at ``stop_at``)."""
+        import time
+
+        if self.since is not None and not self.sent:
+            self.since = time.monotonic()

@@ -91,6 +91,7 @@ class MonitorInputs:
         check_time(r.time, "time", self.time_limit())
         check_robot(r.robot, plan_robots(self), "robot")
         self.ledger.add_report(self.inst.idx(r.vertex), r.time, r.events)
+        self.end.touch()  # the final report waits for the reports still coming (measurement.EndHold)
 
     def on_truth(self, msg: TruthEvents) -> None:
         """The simulated world's ground truth (evaluation only): every event, detected or not."""
