@@ -48,8 +48,7 @@ class VisitHistory:
         self._file = None
         self._lines = 0
         if self.path is not None and self.keep > 0:
-            self.loaded = self._read()
-            self.add(self.loaded, write=False)
+            self.add(self._read(), write=False)  # the horizon and the limit apply to what is read back
             self.loaded = list(self.visits)
             self._compact()
 
@@ -96,10 +95,12 @@ class VisitHistory:
             if self._lines >= max(1000, 2 * len(self.visits)):
                 self._compact()
 
+    def _batches(self, vs: list[Visit]) -> list[Visits]:
+        return [Visits(robot=self.robot, visits=vs[i:i + self.batch]) for i in range(0, len(vs), self.batch)]
+
     def resend(self) -> list[Visits]:
         """What the previous run kept (``loaded``), as replay batches (empty list if nothing)."""
-        vs = self.loaded
-        return [Visits(robot=self.robot, visits=vs[i:i + self.batch]) for i in range(0, len(vs), self.batch)]
+        return self._batches(self.loaded)
 
     def close(self) -> None:
         if self._file is not None:
@@ -124,7 +125,7 @@ class VisitHistory:
         self.answered += 1
         if not vs:
             return [Visits(robot=self.robot, visits=[])]
-        return [Visits(robot=self.robot, visits=vs[i:i + self.batch]) for i in range(0, len(vs), self.batch)]
+        return self._batches(vs)
 
 
 class FirstClock:
