@@ -98,8 +98,11 @@ def on_shutdown(node):
     print("on_shutdown", flush=True)
     while hang:
         time.sleep(1)
-print("up", flush=True)
-sys.exit(spin_node(lambda: rclpy.node.Node("persmon_watch_probe"), on_shutdown=on_shutdown))
+def factory():
+    node = rclpy.node.Node("persmon_watch_probe")
+    print("up", flush=True)  # spin_node has started its watch before it calls the factory
+    return node
+sys.exit(spin_node(factory, on_shutdown=on_shutdown))
 """
 
 PARENT = """
@@ -121,7 +124,7 @@ def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode
     end = time.monotonic() + 60
     while "up" not in log.read_text() and time.monotonic() < end:
         time.sleep(0.1)
-    time.sleep(1.0)  # into spin
+    assert "up" in log.read_text(), log.read_text()
     sup.kill()
     sup.wait(timeout=10)
     left = wait_gone({child}, timeout=30)
