@@ -146,8 +146,9 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
     assert a["unsigned"] > 0 and a["forged"] > 0, a
 
 
-def test_launch_file_makes_a_team_key_unless_auth_false(tmp_path, monkeypatch):
-    """patrol.launch.py's key (launch and launch_ros are not in the venv: stand-ins, the file's own code runs)."""
+def load_launch_file(monkeypatch):
+    """patrol.launch.py as a module (launch and launch_ros are not in the venv: stand-ins, the file's own code
+    runs)."""
     import importlib.util
     import types
 
@@ -160,9 +161,35 @@ def test_launch_file_makes_a_team_key_unless_auth_false(tmp_path, monkeypatch):
     spec = importlib.util.spec_from_file_location("patrol_launch", root / "src/persmon_planner/launch/patrol.launch.py")
     lf = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(lf)
+    return lf
+
+
+def test_launch_file_makes_a_team_key_unless_auth_false(tmp_path, monkeypatch):
+    """patrol.launch.py's key."""
+    lf = load_launch_file(monkeypatch)
     args = dict(lf.ARGS, output_dir=str(tmp_path / "run"))
     key = Path(lf._team_key(args))
     assert key == (tmp_path / "run" / "team.key").resolve() and stat.S_IMODE(key.stat().st_mode) == 0o600
     assert len(key.read_text().strip()) == 64
     assert lf._team_key(dict(args, auth="false")) == ""
     assert lf._team_key(dict(args, team_key_file=str(key))) == str(key)
+
+
+def test_launch_file_gives_reactive_plans_on_bases_the_demos_parameters(monkeypatch, bench_maps):
+    """``algorithm:=hcr motion:=base``: the launch file sets what ``persmon demo`` sets (arrival at rest; on
+    ir-sim the speed that makes the lengths the nominal times, ``beside``, ``await_goal``); nothing for walks
+    or ideal motion."""
+    from persmon_planner.demo_reactive import drawing_speed
+    from persmon_planner.instance import load_instance
+
+    lf = load_launch_file(monkeypatch)
+    grid = str(bench_maps / "grid.graph")
+    a = dict(lf.ARGS, instance=grid, motion="base", engine="irsim")
+    base, robot = lf._reactive_motion(a, "reactive")
+    assert base["max_speed"] == drawing_speed(load_instance(grid)) == pytest.approx(0.075)
+    assert base["await_goal"] > 0 and base["irsim_beside"] == robot["arrival_radius"] == base["report_radius"]
+    assert robot["arrive_at_rest"] is True
+    base, robot = lf._reactive_motion(dict(a, engine="kinematic"), "reactive")
+    assert base == {} and robot["arrive_at_rest"] is True and 0 < robot["arrival_radius"] < 0.1
+    assert lf._reactive_motion(a, "walks") == ({}, {})
+    assert lf._reactive_motion(dict(a, motion="ideal"), "reactive") == ({}, {})

@@ -253,3 +253,31 @@ def test_lossy_comm_and_attrition(tmp_path, bench_maps):
     assert after == set(range(inst.n)), sorted(set(range(inst.n)) - after)
     check_ideal_moves(rows, inst, team=[1, 2, 3])
     check_idleness(s, rows, inst)
+
+
+def test_hcr_on_irsim_bases(tmp_path, bench_maps):
+    """``--motion base --engine irsim``: the four robots drive in one ir-sim world (turning, accelerating,
+    steering around each other) at the speed that covers an edge's drawing in its length
+    (``demo_reactive.irsim_reactive_params``), the world waiting for each next goal: each robot's visits
+    are neighbours, and an edge takes its length plus what turning and accelerating cost, less at most the
+    ``beside`` radius at a crowded vertex (0.7 of grid.graph's 5.7-unit drawings: 12 %).  Measured: legs
+    0.97-1.06 of their length, mean 1.03 and 1.00 in two runs.  (Before the world's unit scaling, 1.0-1.4 or
+    about 5 times.)"""
+    pytest.importorskip("irsim")
+    out = tmp_path / "irsim"
+    demo(out, bench_maps / "grid.graph", "--algorithm", "hcr", "--duration", "1600", "--motion", "base",
+         "--engine", "irsim")
+    inst = load_instance(bench_maps / "grid.graph")
+    s = json.loads((out / "summary.json").read_text())
+    rows = read_visits(out / "visits.csv", inst)
+    L = inst.length_matrix
+    ratios = []
+    for r in range(4):
+        seq = sorted((a, v) for rr, v, a, _ in rows if rr == r)
+        assert len(seq) > 12, r  # 1600 / 76 = 21 legs at most
+        for (a0, u), (a1, w) in zip(seq, seq[1:]):
+            assert np.isfinite(L[u, w]) and u != w, (r, u, w)
+            ratios.append((a1 - a0) / L[u, w])
+    assert min(ratios) > 0.85 and 0.95 < float(np.mean(ratios)) < 1.15 and max(ratios) < 2.0, ratios
+    assert not [e for e in s["status"] if e["event"] in ("robot_lost", "stalled")], s["status"]
+    check_idleness(s, rows, inst)

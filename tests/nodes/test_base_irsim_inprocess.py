@@ -107,3 +107,48 @@ def test_scenario_with_irsim_runs_one_base_sim_for_all_robots():
     kin = patrol_nodes(robots=3, motion="base", base_params={"speed_cv": 0.1})
     assert sum(s.executable == "base_sim" for s in kin) == 3
     assert next(s for s in kin if s.executable == "clock").parameters["wait_for"] == len(kin) - 1
+
+
+@pytest.mark.parametrize("await_goal", [0.0, 30.0])
+def test_await_goal_holds_the_world_at_an_arrival_until_the_next_goal(ros, await_goal):
+    """``await_goal`` (reactive plans): the world does not step past its start, nor past an arrival, until
+    the robot's next goal comes, however far the clock runs; then it goes on from there, so the robot's
+    wait for its decision costs no sim time.  Off (0), the world follows the clock and the robot stands
+    at its vertex meanwhile."""
+    pytest.importorskip("irsim", reason="ir-sim is not installed (pip install ir-sim; requirements-dev.txt has it)")
+    from geometry_msgs.msg import PoseStamped
+
+    base = ros.add(BaseSimNode(context=ros.context, node_name="base_fleet", parameter_overrides=[
+        P("engine", "irsim"), P("robots", 1), P("max_speed", 1.0), P("await_goal", await_goal),
+        P("start_vertex", "a")]))
+    ros.publisher(topics.INSTANCE, latched_qos()).publish(wrap(InstanceMsg(document=instance_to_dict(
+        square_instance()))))
+    goal_pub = ros.driver.create_publisher(PoseStamped, "/robot_0/goal_pose", 10)
+    assert ros.spin_until(lambda: base.fleet.world is not None, timeout=20)
+    w = base.fleet.world
+
+    def send(x, y):
+        m = PoseStamped()
+        m.header.frame_id = "map"
+        m.pose.position.x, m.pose.position.y = float(x), float(y)
+        m.pose.orientation.w = 1.0
+        n = base.fleet.goals[0]
+        goal_pub.publish(m)
+        assert ros.spin_until(lambda: base.fleet.goals[0] > n, timeout=10)
+
+    ros.run_clock(10.0, dt=5.0)
+    assert w.t == (0.0 if await_goal else pytest.approx(10.0))  # waiting for its first goal
+    send(20, 0)
+    ros.run_clock(100.0, dt=5.0)
+    if await_goal:  # stopped at the arrival, 20 units at most 1 unit/s plus accelerating
+        assert w.goal[0] is None and 20.0 <= w.t <= 30.0, w.t
+    else:
+        assert w.t == pytest.approx(100.0)
+    t_arrived = w.t
+    send(20, 20)
+    ros.run_clock(200.0, dt=5.0)
+    assert w.goal[0] is None and w.pose(0)[:2] == pytest.approx((20, 20), abs=0.1)
+    if await_goal:  # the second leg started where the first ended, not at the clock's 100
+        assert t_arrived + 20.0 <= w.t <= t_arrived + 30.0, (t_arrived, w.t)
+    else:
+        assert w.t == pytest.approx(200.0)

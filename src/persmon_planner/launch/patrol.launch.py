@@ -4,7 +4,9 @@ On a full ROS 2 install.
 
 ``motion:=base speed_cv:=0.2 [stop_rate:=R stop_mean:=M]``: each robot drives a ``base_sim``; robot k
 and its base run in namespace ``robot_<k>`` (``/robot_<k>/goal_pose``, ``/robot_<k>/odom``).
-``engine:=irsim`` (needs ir-sim): one ``base_sim`` drives every robot's base in one ir-sim world.
+``engine:=irsim`` (needs ir-sim): one ``base_sim`` drives every robot's base in one ir-sim world; with a
+reactive ``algorithm`` its speed and arrival rules are the demo's (``demo_reactive.reactive_motion_params``;
+``max_speed`` is then the one that makes the instance's lengths the nominal times).
 
 ``algorithm:=hcr`` (or any of the field's reactive strategies; ``kind`` is then ``reactive``): each robot
 decides on arrival; ``comm_loss:=0.5 comm_delay:=D comm_range:=R`` set the robots' comm model (what they tell
@@ -57,6 +59,20 @@ def _team_key(a: dict) -> str:
     return str(path)
 
 
+def _reactive_motion(a: dict, kind: str) -> tuple[dict, dict]:
+    """(base_sim, robot) parameters of a reactive plan on bases, as ``persmon demo`` sets them
+    (``demo_reactive.reactive_motion_params``: arrival at rest; on ir-sim its speed, ``beside`` and
+    ``await_goal``); nothing for other plans or ideal motion."""
+    if kind != "reactive" or a["motion"] != "base":
+        return {}, {}
+    from persmon_planner.demo_reactive import reactive_motion_params
+    from persmon_planner.instance import load_instance
+    from persmon_planner.scenario import default_instance_path
+
+    inst = load_instance(a["instance"] or default_instance_path())
+    return reactive_motion_params(inst, a["engine"])
+
+
 def _nodes(context, *args, **kwargs):
     a = {k: LaunchConfiguration(k).perform(context) for k in ARGS}
     record = ""
@@ -66,13 +82,14 @@ def _nodes(context, *args, **kwargs):
 
     kind = "reactive" if a["algorithm"] in REACTIVE_ALGORITHMS and a["kind"] == "walks" else a["kind"]
     comm = {k: float(a[k]) for k in ("comm_loss", "comm_delay", "comm_range")}
+    base_extra, robot_extra = _reactive_motion(a, kind)
     specs = patrol_nodes(robots=int(a["robots"]), instance=a["instance"], kind=kind, algorithm=a["algorithm"],
                          objective=a["objective"], seed=int(a["seed"]), speed=float(a["speed"]),
                          stop_at=float(a["stop_at"]), output_dir=a["output_dir"], motion=a["motion"],
                          base_params={**{k: float(a[k]) for k in ("speed_cv", "stop_rate", "stop_mean", "max_speed")},
-                                      "engine": a["engine"]},
+                                      "engine": a["engine"], **base_extra},
                          viz=a["viz"].lower() in ("true", "1", "yes"), record=record, team_key_file=_team_key(a),
-                         robot_params={k: dict(comm) for k in range(int(a["robots"]))},
+                         robot_params={k: {**comm, **robot_extra} for k in range(int(a["robots"]))},
                          planner_params={"params": a["params"]},
                          monitor_params={"interference_distance": float(a["interference_distance"])})
     # respawn:=true: launch starts a node that dies again (not the clock: time would restart from `start`)

@@ -23,6 +23,48 @@ def strategy_params(args: argparse.Namespace) -> dict:
     return strategy_params_json(args.strategy_params, "--strategy-params")
 
 
+def drawing_speed(inst) -> float:
+    """Map units per sim s at which a base covers an edge's drawing in the edge's length: the median over
+    the edges of (distance between the drawn endpoints) / length.  ir-sim drives in map units, and a
+    reactive robot does not hold, so at ir-sim's default of 1 unit per s its legs would follow the drawing
+    (5.7 units in 5.7 s on grid.graph, whose edges are 76 long) instead of the instance's lengths; the demo
+    gives ir-sim this ``max_speed`` so the lengths are the nominal times, as on the kinematic base (0.075
+    on grid.graph).  1.0 when no edge has a drawn length and a positive length."""
+    import numpy as np
+
+    xy, L = inst.xy, inst.length_matrix
+    i, j = np.nonzero(~np.eye(inst.n, dtype=bool) & np.isfinite(L) & (L > 0))
+    d = np.hypot(*(xy[i] - xy[j]).T) if i.size else np.zeros(0)
+    r = d[d > 0] / L[i, j][d > 0] if i.size else np.zeros(0)
+    return float(np.median(r)) if r.size else 1.0
+
+
+def irsim_reactive_params(inst, radius: float = 0.3) -> tuple[dict, dict]:
+    """(base_sim, robot) parameters for a reactive plan on ir-sim bases (persmon_robot.irsim_world,
+    irsim_fleet): ``max_speed`` from :func:`drawing_speed`; a goal tolerance of at most 2 % of the shortest
+    drawn edge (0.1 on grid.graph); a goal another robot is nearer to reached from ``beside`` it, one
+    robot's width plus the tolerance (``2 radius + tolerance``: 0.7 for the default radius); the robot
+    counts an arrival only from a base at rest within that distance (``arrive_at_rest``: a base passing
+    by is moving), and the world waits up to 5 wall s for each next goal (``await_goal``).  Step 0.25 sim s:
+    at full speed a base moves a quarter of a world unit per step, within the tolerance (1.33 world units on
+    grid.graph), and the ROS-free legs were as long as at 0.1 (1.03 against 1.02 times the length) in half
+    the wall time."""
+    tol = min(0.1, 2 * arrival_radius(inst))
+    beside = 2 * radius + tol
+    base = {"max_speed": drawing_speed(inst), "goal_tolerance": tol, "irsim_beside": beside,
+            "report_radius": beside, "await_goal": 5.0, "step_time": 0.25, "irsim_radius": radius}
+    return base, {"arrival_radius": beside, "arrive_at_rest": True}
+
+
+def reactive_motion_params(inst, engine: str) -> tuple[dict, dict]:
+    """(base_sim, robot) parameters a reactive plan needs on ``motion:=base`` (the demo's and the launch
+    file's): on the kinematic engine a robot counts an arrival only at rest within :func:`arrival_radius`;
+    on ir-sim, :func:`irsim_reactive_params`."""
+    if engine == "irsim":
+        return irsim_reactive_params(inst)
+    return {}, {"arrival_radius": arrival_radius(inst), "arrive_at_rest": True}
+
+
 def arrival_radius(inst) -> float:
     """A reactive robot leaves a vertex as soon as it has arrived, so it must not count an arrival before the
     base is there: with the default radius (0.5) a base turning back from within it would start its next goal
@@ -87,10 +129,11 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
         rp[k] = {**comm, **att.get(k, {})}
         if args.motion == "base":
             rp[k]["stall_timeout"] = max(60.0, 2 * (args.speed or 1000.0))
-            if args.engine == "kinematic":
-                rp[k].update(arrival_radius=arrival_radius(inst), arrive_at_rest=True)
+            rp[k].update(reactive_motion_params(inst, args.engine)[1])
     base_params = {"speed_cv": float(args.speed_cv), "stop_rate": float(args.stop_rate),
                    "stop_mean": float(args.stop_mean), "engine": args.engine}
+    if args.motion == "base":
+        base_params.update(reactive_motion_params(inst, args.engine)[0])
     pace = reactive_pace(args, inst)
     specs = patrol_nodes(robots=robots, instance=inst_path, kind="reactive", algorithm=args.algorithm,
                          seed=int(getattr(args, "seed", 0) or 0),

@@ -11,8 +11,25 @@ until it can get in (``dash`` drives straight, and robots then block each other 
 one is given another goal).  ``collision_mode`` is ir-sim's (``contact``: overlapping robots push
 each other, nothing freezes; ``stop``: colliding robots stop; ``unobstructed``: no collisions).
 
-A goal is reached within ``goal_tolerance``; the robot then rests (no goal).  Travel-time noise is
-applied as in the kinematic engine where it can be: each goal's speed limit is ``max_speed / X``,
+The world runs in its own units, ``scale = 1 / max_speed`` world units per instance unit, so that a
+base at full speed moves 1 world unit per sim s whatever the instance's units: ir-sim's RVO picks its
+velocity from a grid of 0.05 world units per s (``RVO._axis_candidates`` in ir-sim 2.12), which at a
+``max_speed`` of 0.075 (grid.graph's drawing per unit of length) left it three candidate speeds and
+made legs take 3-6 times their length (measured, ROS-free; ``tests/core/test_irsim_walks.py`` keeps
+the check).  Every position, radius, tolerance and acceleration is converted in and out, so in
+instance units nothing changes but that grid.
+
+A goal is reached within ``goal_tolerance``; the robot then rests (no goal; its velocity is zeroed at
+once, where ir-sim would brake within a step).  With ``beside`` > 0 a goal is also reached from beside
+it: within ``beside`` of the goal while another robot is within ``beside`` of it too.  Without that,
+robots sent to one vertex (a ``random`` strategy does it often) crowd round it with none of them within
+the tolerance and wait for ever (seen: three robots at 0.24-0.46 from a vertex for 1600 sim s).  A base
+within ``beside`` of its goal does not start a halt, so a base at rest there has arrived (an RVO stop
+with both speeds exactly 0 there is the one exception left, not seen).
+
+Travel-time noise is applied as in the kinematic engine where it can be: each goal's speed limit is
+``max_speed / X`` (up to ``RVO_SPEED_CAP`` max_speed with ``rvo``; RVO's own bound used to be
+``max_speed``, which capped it, so a draw X < 1 drove no faster than X = 1),
 X log-normal with mean 1 and CV ``speed_cv``, and while moving the robot halts at the events of a
 Poisson process of ``stop_rate`` per sim s of moving, for Exp(mean ``stop_mean``) sim s each.  The
 time a traversal takes is then ``length X / max_speed`` plus the halts plus what turning,
@@ -38,6 +55,7 @@ import yaml
 from persmon_planner.latency.robustness import NoiseModel
 
 KINEMATICS = ("diff", "omni")
+RVO_SPEED_CAP = 4.0  # RVO's own speed bound, in max_speed: a traversal with X < 1/4 is capped at 4 max_speed
 BEHAVIORS = ("rvo", "dash")
 COLLISION_MODES = ("contact", "stop", "unobstructed")
 
@@ -67,8 +85,11 @@ class IrsimConfig:
     turn_accel: float = 4.0
     step_time: float = 0.1
     goal_tolerance: float = 0.1
+    beside: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.beside) and self.beside >= 0):
+            raise ValueError(f"irsim_beside: must be a finite number >= 0, got {self.beside!r}")
         for name, allowed in (("kinematics", KINEMATICS), ("behavior", BEHAVIORS),
                               ("collision_mode", COLLISION_MODES)):
             if getattr(self, name) not in allowed:
@@ -91,24 +112,28 @@ class IrsimWorld:
         if not (math.isfinite(max_speed) and max_speed > 0):
             raise ValueError(f"max_speed: must be a finite number > 0, got {max_speed}")
         self.cfg, self.max_speed, self.noise = cfg, float(max_speed), noise or NoiseModel()
+        self.scale = c = 1.0 / self.max_speed  # world units per instance unit: full speed is 1 world unit/s
         self.rng = np.random.default_rng(seed)
         n = len(starts)
         lo, hi = (starts[:, :2].min(0), starts[:, :2].max(0)) if bounds is None else map(np.asarray, bounds)
         pad = 5.0 + 4 * cfg.radius
-        size = np.maximum(hi - lo, 1.0) + 2 * pad
-        turn = cfg.max_turn if cfg.kinematics == "diff" else self.max_speed
-        world = {"height": float(size[1]), "width": float(size[0]), "offset": [float(lo[0] - pad), float(lo[1] - pad)],
+        size = (np.maximum(hi - lo, 1.0) + 2 * pad) * c
+        turn = cfg.max_turn if cfg.kinematics == "diff" else 1.0
+        world = {"height": float(size[1]), "width": float(size[0]),
+                 "offset": [float((lo[0] - pad) * c), float((lo[1] - pad) * c)],
                  "step_time": float(cfg.step_time), "sample_time": float(cfg.step_time),
                  "collision_mode": cfg.collision_mode, "control_mode": "auto"}
         beh: dict[str, Any] = {"name": cfg.behavior}
-        if cfg.behavior == "rvo":  # its own speed bounds; the robot's limits clip it afterwards
-            beh.update(vxmax=self.max_speed, vymax=self.max_speed, acce=cfg.accel, neighbor_threshold=6 * cfg.radius)
+        if cfg.behavior == "rvo":  # its own speed bounds (a goal's speed may exceed max_speed: X < 1; up to
+            # RVO_SPEED_CAP of it), the goal's limit (``_limit``: desired speed and clip) below them
+            beh.update(vxmax=RVO_SPEED_CAP, vymax=RVO_SPEED_CAP, acce=cfg.accel * c,
+                       neighbor_threshold=6 * cfg.radius * c)
         robot = {"number": n, "distribution": {"name": "manual"}, "kinematics": {"name": cfg.kinematics},
-                 "shape": [{"name": "circle", "radius": float(cfg.radius)}],
-                 "state": [[float(x), float(y), float(h)] for x, y, h in starts],
-                 "vel_max": [self.max_speed, float(turn)], "vel_min": [-self.max_speed, -float(turn)],
-                 "acce": [float(cfg.accel), float(cfg.turn_accel if cfg.kinematics == "diff" else cfg.accel)],
-                 "goal_threshold": float(cfg.goal_tolerance), "behavior": [beh]}
+                 "shape": [{"name": "circle", "radius": float(cfg.radius * c)}],
+                 "state": [[float(x * c), float(y * c), float(h)] for x, y, h in starts],
+                 "vel_max": [1.0, float(turn)], "vel_min": [-1.0, -float(turn)],
+                 "acce": [float(cfg.accel * c), float(cfg.turn_accel if cfg.kinematics == "diff" else cfg.accel * c)],
+                 "goal_threshold": float(cfg.goal_tolerance * c), "behavior": [beh]}
         with tempfile.TemporaryDirectory(prefix="persmon_irsim_") as tmp:
             path = Path(tmp) / "world.yaml"
             path.write_text(yaml.safe_dump({"world": world, "robot": [robot]}))
@@ -117,7 +142,7 @@ class IrsimWorld:
         self.robots = list(self.env.robot_list)
         if len(self.robots) != n:
             raise RuntimeError(f"ir-sim made {len(self.robots)} robots, asked for {n}")
-        self.v_full = np.array([[self.max_speed], [float(turn)]])
+        self.v_full = np.array([[1.0], [float(turn)]])
         self.goal: list[np.ndarray | None] = [None] * n
         self.speed = np.full(n, self.max_speed)  # this traversal's speed limit
         self.halt_until = np.full(n, -math.inf)
@@ -139,7 +164,7 @@ class IrsimWorld:
 
     def place(self, k: int, x: float, y: float, heading: float) -> None:
         """Put robot ``k`` at rest at ``(x, y)`` facing ``heading`` (``initialpose``)."""
-        self.robots[k].set_state([float(x), float(y), float(heading)])
+        self.robots[k].set_state([float(x) * self.scale, float(y) * self.scale, float(heading)])
         self.robots[k].set_goal(None)
         self.goal[k] = None
         self._limit(k, 0.0)
@@ -152,7 +177,7 @@ class IrsimWorld:
             speed /= float(self.rng.lognormal(mu, sigma))
         self.speed[k] = speed
         self.goal[k] = np.array([float(x), float(y)])
-        self.robots[k].set_goal([float(x), float(y), float(heading)])
+        self.robots[k].set_goal([float(x) * self.scale, float(y) * self.scale, float(heading)])
         nm = self.noise
         halts = nm.stop_rate > 0 and nm.stop_mean > 0
         self.next_halt[k] = self.rng.exponential(1 / nm.stop_rate) if halts else math.inf
@@ -161,11 +186,18 @@ class IrsimWorld:
 
     def pose(self, k: int) -> tuple[float, float, float]:
         s = self.robots[k].state.ravel()
-        return float(s[0]), float(s[1]), float(s[2])
+        return float(s[0]) / self.scale, float(s[1]) / self.scale, float(s[2])
 
     def linear_speed(self, k: int) -> float:
         v = np.asarray(self.robots[k].velocity, dtype=float).ravel()
-        return float(abs(v[0])) if self.cfg.kinematics == "diff" else float(np.hypot(v[0], v[1]))
+        w = float(abs(v[0])) if self.cfg.kinematics == "diff" else float(np.hypot(v[0], v[1]))
+        return w / self.scale
+
+    def angular_speed(self, k: int) -> float:
+        """Turning rate (rad/s) of a differential-drive base; 0 for an omnidirectional one."""
+        if self.cfg.kinematics != "diff":
+            return 0.0
+        return float(np.asarray(self.robots[k].velocity, dtype=float).ravel()[1])
 
     def distance_to_goal(self, k: int) -> float:
         g = self.goal[k]
@@ -176,14 +208,14 @@ class IrsimWorld:
 
     def step(self) -> list[int]:
         """One ir-sim step of ``step_time``; returns the robots that reached their goal in it."""
-        dt = self.cfg.step_time
+        dt, beside = self.cfg.step_time, self.cfg.beside
         for k in range(self.n):
             if self.goal[k] is None:
                 continue
             if self.t >= self.halt_until[k] and self.halt_until[k] > -math.inf:
                 self.halt_until[k] = -math.inf
                 self._limit(k, self.speed[k])
-            if self.halt_until[k] == -math.inf:
+            if self.halt_until[k] == -math.inf and not (beside > 0 and self.distance_to_goal(k) <= beside):
                 self.next_halt[k] -= dt
                 if self.next_halt[k] <= 0:  # a halt: no motion for Exp(stop_mean)
                     self.halt_until[k] = self.t + float(self.rng.exponential(self.noise.stop_mean))
@@ -192,9 +224,16 @@ class IrsimWorld:
         self.env.step()
         self.t += dt
         arrived = []
+        pos = np.array([self.pose(k)[:2] for k in range(self.n)])
         for k in range(self.n):
-            if self.goal[k] is not None and self.distance_to_goal(k) <= self.cfg.goal_tolerance:
+            g = self.goal[k]
+            if g is None:
+                continue
+            d = np.hypot(*(pos - g).T)
+            if d[k] <= self.cfg.goal_tolerance or (beside > 0 and d[k] <= beside
+                                                   and bool(np.any(np.delete(d, k) <= beside))):
                 self.robots[k].set_goal(None)
+                self.robots[k].set_velocity(None)
                 self.goal[k] = None
                 self.halt_until[k] = -math.inf
                 self._limit(k, 0.0)

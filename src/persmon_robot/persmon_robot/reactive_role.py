@@ -255,7 +255,8 @@ class ReactiveBase(BaseMotion):
         self.moving = False
 
     def on_odom(self, msg) -> None:
-        self.moving = abs(float(msg.twist.twist.linear.x)) > 0.0
+        tw = msg.twist.twist  # turning on the spot is not at rest either
+        self.moving = abs(float(tw.linear.x)) > 0.0 or abs(float(tw.angular.z)) > 0.0
         super().on_odom(msg)
 
     def start_reactive(self, agent: Any, vertex: int, t: float, plan_id: int) -> None:

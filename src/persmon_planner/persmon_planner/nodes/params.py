@@ -134,6 +134,8 @@ PARAMETERS: dict[str, str] = {
     "step_time": "irsim: sim s per step",
     "goal_tolerance": "irsim: distance within which a goal is reached",
     "report_radius": "irsim: distance at which an arrival is reported (the robot's arrival_radius)",
+    "irsim_beside": "irsim: a goal another robot is nearer to is reached within this distance (0 = off)",
+    "await_goal": "irsim: wall s the world waits for a robot's next goal after an arrival (0 = off; reactive)",
     # attacker
     "attacker_id": "this attacker's id",
     "T": "observation time before deciding (chapter 5)",
