@@ -32,7 +32,7 @@ from .motion import JoinedMotion, MarkovMotion, WalkMotion
 from .pose import interpolate, next_visit, yaw_quaternion
 from .reactive_role import ReactiveBase, ReactiveRole
 from .replay import VisitHistory, watch_first_clock
-from .token_ring import check_payload
+from .token_wire import check_payload
 
 
 class RobotNode(DescribedNode):

@@ -14,8 +14,6 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 from .durations import Duration, InstanceError
 
@@ -138,6 +136,11 @@ class Instance:
 
     @cached_property
     def _apsp(self) -> tuple[np.ndarray, np.ndarray]:
+        # imported here: scipy.sparse costs about 0.4 s of start-up, and a node that never asks for the metric
+        # closure (the clock, the world, a robot on a reactive plan) need not pay it
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import shortest_path
+
         L = self.length_matrix.copy()
         np.fill_diagonal(L, np.inf)
         finite = np.isfinite(L)

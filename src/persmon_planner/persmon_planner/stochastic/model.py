@@ -26,8 +26,6 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ..instance.durations import Duration, FixedDuration, InstanceError, PmfDuration, UniformDuration
 from ..instance.model import Instance
@@ -398,6 +396,9 @@ class RobotSpace:
         return cache[key]
 
     def _closed_classes(self, support: np.ndarray) -> list[np.ndarray]:
+        from scipy.sparse import csr_matrix  # here: its import costs a node's start-up about 0.4 s
+        from scipy.sparse.csgraph import connected_components
+
         A = csr_matrix(support)
         ncomp, lab = connected_components(A, directed=True, connection="strong")
         # a strong component is closed iff no edge leaves it
