@@ -265,8 +265,8 @@ def test_hcr_on_irsim_bases(tmp_path, bench_maps):
     about 5 times.)"""
     pytest.importorskip("irsim")
     out = tmp_path / "irsim"
-    demo(out, bench_maps / "grid.graph", "--algorithm", "hcr", "--duration", "1600", "--motion", "base",
-         "--engine", "irsim")
+    demo(out, bench_maps / "grid.graph", "--algorithm", "hcr", "--duration", "800", "--motion", "base",
+         "--engine", "irsim", "--timeout", "400", timeout=500)
     inst = load_instance(bench_maps / "grid.graph")
     s = json.loads((out / "summary.json").read_text())
     rows = read_visits(out / "visits.csv", inst)
@@ -274,10 +274,26 @@ def test_hcr_on_irsim_bases(tmp_path, bench_maps):
     ratios = []
     for r in range(4):
         seq = sorted((a, v) for rr, v, a, _ in rows if rr == r)
-        assert len(seq) > 12, r  # 1600 / 76 = 21 legs at most
+        assert len(seq) > 6, r  # 800 / 76 = 10 legs at most
         for (a0, u), (a1, w) in zip(seq, seq[1:]):
             assert np.isfinite(L[u, w]) and u != w, (r, u, w)
             ratios.append((a1 - a0) / L[u, w])
     assert min(ratios) > 0.85 and 0.95 < float(np.mean(ratios)) < 1.15 and max(ratios) < 2.0, ratios
     assert not [e for e in s["status"] if e["event"] in ("robot_lost", "stalled")], s["status"]
     check_idleness(s, rows, inst)
+
+
+def test_irsim_patience_widens_the_stuck_and_stall_rules_only():
+    """The ir-sim world may wait ``await_goal`` wall s for each robot's goal in turn: the clock's stall rule and
+    the monitor's stuck rule wait ``robots * await_goal + 10`` (never less than they did); nothing else changes."""
+    from persmon_planner.demo_reactive import irsim_patience
+    from persmon_planner.scenario import patrol_nodes
+
+    specs = patrol_nodes(robots=4, motion="base", kind="reactive", algorithm="hcr", base_params={"engine": "irsim"})
+    out = irsim_patience(specs, 4, 5.0)
+    by = {s.executable: s for s in out}
+    assert by["clock"].parameters["stall_timeout"] == 30.0 and by["monitor"].parameters["stuck_timeout"] == 30.0
+    rest = [(a, b) for a, b in zip(specs, out) if a.executable not in ("clock", "monitor")]
+    assert rest and all(a == b for a, b in rest)
+    big = irsim_patience([type(by["clock"])(**{**by["clock"].__dict__, "parameters": {"stall_timeout": 99.0}})], 4, 5.0)
+    assert big[0].parameters["stall_timeout"] == 99.0

@@ -37,16 +37,70 @@ def test_spin_node_takes_a_context_shut_down_mid_spin_as_the_shutdown(monkeypatc
 
     from persmon_planner.nodes import common
 
-    def shut_then_fail(node):
+    def shut_then_fail(node, executor=None):
         rclpy.shutdown()
         raise RCLError("failed to initialize wait set: the given context is not valid")
 
     monkeypatch.setattr(common.rclpy, "spin", shut_then_fail)
     assert common.spin_node(lambda: rclpy.create_node("spin_node_probe"), []) == 0
 
-    def fail(node):
+    def fail(node, executor=None):
         raise RCLError("something else")
 
     monkeypatch.setattr(common.rclpy, "spin", fail)
     with pytest.raises(RCLError):
         common.spin_node(lambda: rclpy.create_node("spin_node_probe2"), [])
+
+
+def test_a_message_rclpy_cannot_take_is_dropped_and_the_node_goes_on(monkeypatch):
+    """``TolerantExecutor`` (every persmon node's, and each fleet's): a take that raises (the spray test's
+    "Unable to convert call argument '0' to Python object") is logged and dropped, and the node goes on: the
+    same subscription gets the next message and a timer in the same (default, mutually exclusive) callback
+    group still fires.  Control: rclpy's own executor lets the error end the spin."""
+    import time
+
+    from rclpy.executors import Executor, SingleThreadedExecutor
+
+    from persmon_planner.nodes.common import TolerantExecutor
+
+    real = Executor._take_subscription
+    fail = {"left": 1}
+
+    def _take_subscription(self, sub):
+        if fail["left"]:
+            fail["left"] -= 1
+            real(self, sub)  # the message is taken off the middleware, then its conversion fails
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+        return real(self, sub)
+
+    monkeypatch.setattr(Executor, "_take_subscription", _take_subscription)
+    for make, tolerant in ((SingleThreadedExecutor, False), (TolerantExecutor, True)):
+        fail["left"] = 1
+        ctx = Context()
+        rclpy.init(context=ctx)
+        try:
+            node = Node("take_probe", context=ctx)
+            got, ticks, logged = [], [], []
+            node.create_subscription(String, "/take_probe", lambda m, got=got: got.append(m.data), 10)
+            node.create_timer(0.01, lambda ticks=ticks: ticks.append(1))
+            pub = node.create_publisher(String, "/take_probe", 10)
+            ex = make(context=ctx) if not tolerant else make(context=ctx, log=logged.append)
+            ex.add_node(node)
+            pub.publish(String(data="first"))
+            end = time.monotonic() + 10
+            try:
+                while time.monotonic() < end and "first" not in got and not logged:
+                    ex.spin_once(timeout_sec=0.05)
+            except RuntimeError as exc:
+                assert not tolerant and "Unable to convert" in str(exc)
+                continue
+            assert tolerant, "rclpy's executor did not raise: the control shows nothing"
+            assert got == [] and len(logged) == 1 and "/take_probe" in logged[0] and ex.dropped == 1, logged
+            n_ticks = len(ticks)
+            pub.publish(String(data="second"))
+            end = time.monotonic() + 10
+            while time.monotonic() < end and not ("second" in got and len(ticks) > n_ticks + 3):
+                ex.spin_once(timeout_sec=0.05)
+            assert got == ["second"] and len(ticks) > n_ticks + 3, (got, len(ticks) - n_ticks)
+        finally:
+            rclpy.shutdown(context=ctx)

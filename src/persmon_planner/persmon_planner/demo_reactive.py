@@ -56,6 +56,20 @@ def irsim_reactive_params(inst, radius: float = 0.3) -> tuple[dict, dict]:
     return base, {"arrival_radius": beside, "arrive_at_rest": True}
 
 
+def irsim_patience(specs: list, robots: int, await_goal: float) -> list:
+    """The ir-sim world waits up to ``await_goal`` wall s for each robot's next goal in turn, and every robot's
+    progress (its odometry's stamp) stands meanwhile: on a loaded machine (a CI run) 4 robots arriving within 3
+    sim s of each other held it for over 10 wall s, the clock's stalled-reporter rule and the monitor's stuck
+    rule (10 wall s each) fired, and the run was cut.  Both rules wait ``robots * await_goal + 10`` wall s here
+    (30 for 4 robots): a hung node is found later, a slow round trip is not taken for one."""
+    from dataclasses import replace
+
+    patience = robots * await_goal + 10.0
+    key = {"clock": "stall_timeout", "monitor": "stuck_timeout"}
+    return [replace(s, parameters={**s.parameters, key[s.executable]: max(
+        float(s.parameters.get(key[s.executable], 10.0)), patience)}) if s.executable in key else s for s in specs]
+
+
 def reactive_motion_params(inst, engine: str) -> tuple[dict, dict]:
     """(base_sim, robot) parameters a reactive plan needs on ``motion:=base`` (the demo's and the launch
     file's): on the kinematic engine a robot counts an arrival only at rest within :func:`arrival_radius`;
@@ -143,6 +157,8 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
                          {"plan_file": str(Path(args.plan).resolve())}, robot_params=rp,
                          monitor_params={"interference_distance": float(args.interference_distance)},
                          team_key_file=_key_path(args), record=prepare_record(args, out), viz=want_viz(args))
+    if args.motion == "base" and args.engine == "irsim":
+        specs = irsim_patience(specs, robots, float(base_params["await_goal"]))
     print(f"persmon demo: {inst.name} ({inst.n} vertices), reactive {args.algorithm}, {robots} robots, "
           f"{duration:g} sim s at {args.speed or 'max'}x, motion {args.motion}"
           + (f" (speed_cv {args.speed_cv:g})" if args.motion == "base" else "")

@@ -2,10 +2,11 @@
 
 A robot process costs about 100 MB and a DDS participant; 50 of them on a 2-core machine spend
 their time waking each other up.  ``persmon-fleet`` hosts several ``RobotNode`` instances in one
-process, one ``SingleThreadedExecutor`` and one context (one DDS participant), each still its own
-node: its own name and namespace, its own parameters (``ros2 param get /persmon_robot_3 robot_id``),
-its own topics and its own progress writer with its own liveliness (``liveness_ros``), so the
-planner, the monitor and the clock see exactly the robots they would see as separate processes.
+process, one single-threaded executor (``nodes.common.TolerantExecutor``) and one context (one DDS
+participant), each still its own node: its own name and namespace, its own parameters
+(``ros2 param get /persmon_robot_3 robot_id``), its own topics and its own progress writer with its
+own liveliness (``liveness_ros``), so the planner, the monitor and the clock see exactly the robots
+they would see as separate processes.
 
 Usage (``ros2 run persmon_robot fleet`` takes the same arguments)::
 
@@ -100,9 +101,9 @@ def share_clock(nodes: list) -> int:
 
 def main(args: list[str] | None = None) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
 
-    from persmon_planner.nodes.common import watch_supervisor
+    from persmon_planner.nodes.common import TolerantExecutor, watch_supervisor
 
     from .robot_node import RobotNode
 
@@ -122,7 +123,7 @@ def main(args: list[str] | None = None) -> int:
     watch_supervisor()
     nodes: list[RobotNode] = []
     code = 0
-    executor = SingleThreadedExecutor()
+    executor = TolerantExecutor()
     try:
         for ns, name in members:
             node = RobotNode(node_name=name, namespace=("/" + ns) if ns else "")
@@ -132,6 +133,7 @@ def main(args: list[str] | None = None) -> int:
         nodes[0].get_logger().info(f"fleet: {len(nodes)} robot nodes in one process: "
                                    + ", ".join(n.get_fully_qualified_name() for n in nodes)
                                    + f"; one /clock subscription for all ({shared} fewer)")
+        executor.log = nodes[0].get_logger().error
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
@@ -337,6 +337,35 @@ def watch_supervisor(grace: float | None = None, period: float = 0.5) -> threadi
     return t
 
 
+class TolerantExecutor(SingleThreadedExecutor):
+    """rclpy's single-threaded executor, except that a message rclpy fails to take off the middleware is logged
+    (``log``) and dropped (counted in ``dropped``) instead of ending the process.
+
+    Seen once in a spray test under load: the planner died of ``RuntimeError: Unable to convert call argument
+    '0' to Python object`` raised by ``take_message`` (cause not found: sprayed String messages with invalid
+    UTF-8 are decoded with replacement characters, not refused).  A malformed message must not crash a node, and
+    catching the error around ``spin_once`` is not enough: rclpy would leave the subscription marked as being
+    taken and its callback group as executing, so that group (a node's default one: its timers too) never ran
+    again.  Taking is the one step overridden here (``_take_subscription``; the callback runs after it, so an
+    error in a callback still ends the node)."""
+
+    def __init__(self, *args: Any, log: Callable[[str], None] | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+        self.dropped = 0
+
+    def _take_subscription(self, sub):  # noqa: ANN001, ANN202 - rclpy's signature
+        try:
+            return super()._take_subscription(sub)
+        except RuntimeError as exc:
+            if not self.context.ok():
+                raise
+            self.dropped += 1
+            self.log(f"dropped a message on {sub.topic_name} that rclpy could not take "
+                     f"({type(exc).__name__}: {exc}); {self.dropped} so far")
+            return None
+
+
 def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
               on_shutdown: Callable[[Node], None] | None = None) -> int:
     """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style); started by the
@@ -347,7 +376,7 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     code = 0
     try:
         node = node_factory()
-        rclpy.spin(node)
+        rclpy.spin(node, executor=TolerantExecutor(log=node.get_logger().error))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
