@@ -28,8 +28,8 @@ within ``beside`` of its goal does not start a halt, so a base at rest there has
 with both speeds exactly 0 there is the one exception left, not seen).
 
 Travel-time noise is applied as in the kinematic engine where it can be: each goal's speed limit is
-``max_speed / X`` (up to ``RVO_SPEED_CAP`` max_speed with ``rvo``; RVO's own bound used to be
-``max_speed``, which capped it, so a draw X < 1 drove no faster than X = 1),
+``max_speed / X`` (with ``rvo`` up to :func:`rvo_speed_bound` max_speed, ``1 + 3 speed_cv``; RVO's own
+bound used to be ``max_speed``, which capped it, so a draw X < 1 drove no faster than X = 1),
 X log-normal with mean 1 and CV ``speed_cv``, and while moving the robot halts at the events of a
 Poisson process of ``stop_rate`` per sim s of moving, for Exp(mean ``stop_mean``) sim s each.  The
 time a traversal takes is then ``length X / max_speed`` plus the halts plus what turning,
@@ -55,7 +55,15 @@ import yaml
 from persmon_planner.latency.robustness import NoiseModel
 
 KINEMATICS = ("diff", "omni")
-RVO_SPEED_CAP = 4.0  # RVO's own speed bound, in max_speed: a traversal with X < 1/4 is capped at 4 max_speed
+
+
+def rvo_speed_bound(speed_cv: float) -> float:
+    """RVO's own speed bound, in max_speed (world units per s): ``1 + 3 speed_cv``, so a traversal drawn with
+    X < 1 / (1 + 3 speed_cv) (about 1 % of them at CV 0.2) is capped there.  Not higher: RVO scores a grid of
+    candidate velocities 0.05 apart over the whole bound (``RVO._axis_candidates``), so its cost grows with the
+    square of the bound: at 4 max_speed a 4-robot ir-sim demo spent 77 % of a core in RVO (py-spy), against
+    1 at CV 0 (the grid of before, 40 x 40)."""
+    return 1.0 + 3.0 * float(speed_cv)
 BEHAVIORS = ("rvo", "dash")
 COLLISION_MODES = ("contact", "stop", "unobstructed")
 
@@ -124,9 +132,10 @@ class IrsimWorld:
                  "step_time": float(cfg.step_time), "sample_time": float(cfg.step_time),
                  "collision_mode": cfg.collision_mode, "control_mode": "auto"}
         beh: dict[str, Any] = {"name": cfg.behavior}
-        if cfg.behavior == "rvo":  # its own speed bounds (a goal's speed may exceed max_speed: X < 1; up to
-            # RVO_SPEED_CAP of it), the goal's limit (``_limit``: desired speed and clip) below them
-            beh.update(vxmax=RVO_SPEED_CAP, vymax=RVO_SPEED_CAP, acce=cfg.accel * c,
+        if cfg.behavior == "rvo":  # its own speed bounds (a goal's speed may exceed max_speed: X < 1), the goal's
+            # limit (``_limit``: desired speed and clip) below them
+            vb = rvo_speed_bound(self.noise.speed_cv)
+            beh.update(vxmax=vb, vymax=vb, acce=cfg.accel * c,
                        neighbor_threshold=6 * cfg.radius * c)
         robot = {"number": n, "distribution": {"name": "manual"}, "kinematics": {"name": cfg.kinematics},
                  "shape": [{"name": "circle", "radius": float(cfg.radius * c)}],
