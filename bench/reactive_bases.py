@@ -3,10 +3,12 @@
 
     python bench/reactive_bases.py                    # 12 strategies x 3 bases, grid.graph, 4 robots, 1600 sim s
     python bench/reactive_bases.py --algorithms hcr,cr --bases ideal,irsim --duration 800
+    python bench/reactive_bases.py --bases ideal --extra "--comm-loss 0.5 --attrition 800"   # lossy, one robot lost
 
 Per run it prints the field's ``idleness.avg`` and ``idleness.max`` (summary.json), the visits, how long
 each leg took against its edge's length (mean, min and max of the ratio, from visits.csv), whether a robot
-was declared lost or stalled, and the run's wall time; a table at the end, and
+was declared lost or stalled (and which), how many vertices were visited, and the run's wall time; a table
+at the end, and
 ``bench/out/reactive_bases.csv``.  Ideal motion is exact (every ratio 1); the kinematic base draws each
 traversal's time (``--speed-cv``, default 0.2); ir-sim adds turning, accelerating and the other robots.
 """
@@ -18,6 +20,7 @@ import csv
 import json
 import os
 import random
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -52,11 +55,16 @@ def leg_ratios(path: Path, inst) -> np.ndarray:
     return np.array(out)
 
 
+def _vertices(path: Path) -> list[str]:
+    with open(path) as fh:
+        return [r["vertex"] for r in csv.DictReader(fh)]
+
+
 def run(alg: str, base: str, args, inst) -> dict:
     out = Path(tempfile.mkdtemp(prefix=f"persmon_rb_{alg}_{base}_"))
     cmd = [str(Path(sys.executable).parent / "persmon"), "demo", "--instance", str(args.map), "--algorithm", alg,
            "--robots", str(args.robots), "--duration", str(args.duration), "--speed", "max", "--no-viz",
-           "--out", str(out), *[a.format(cv=args.speed_cv) for a in BASES[base]]]
+           "--out", str(out), *[a.format(cv=args.speed_cv) for a in BASES[base]], *shlex.split(args.extra)]
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", str(random.randint(120, 200))))
     t0 = time.monotonic()
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout, env=env)
@@ -69,9 +77,11 @@ def run(alg: str, base: str, args, inst) -> dict:
     idl = s.get("idleness") or {}
     r = leg_ratios(out / "visits.csv", inst)
     bad = sorted({e["event"] for e in s.get("status", []) if e["event"] in ("robot_lost", "stalled")})
+    lost = sorted({e.get("robot") for e in s.get("status", []) if e["event"] == "robot_lost"})
     row.update(visits=s["visits"], avg=idl.get("avg"), max=idl.get("max"),
                leg_mean=float(r.mean()) if r.size else None, leg_min=float(r.min()) if r.size else None,
-               leg_max=float(r.max()) if r.size else None, events=",".join(bad) or "-", out=str(out))
+               leg_max=float(r.max()) if r.size else None, events=",".join(bad) or "-", lost=lost, out=str(out),
+               seen=len({v for v in _vertices(out / "visits.csv")}), n=inst.n)
     return row
 
 
@@ -92,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=1600.0)
     ap.add_argument("--speed-cv", type=float, default=0.2)
     ap.add_argument("--timeout", type=float, default=600.0)
+    ap.add_argument("--extra", default="", help="more persmon demo flags for every run, e.g. "
+                    "\"--comm-loss 0.5 --attrition 800\"")
     ap.add_argument("--csv", type=Path, default=HERE / "out" / "reactive_bases.csv")
     args = ap.parse_args(argv)
     algs = [a for a in args.algorithms.split(",") if a]
@@ -108,16 +120,18 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             print(f"[{len(rows)}/{len(algs) * len(bases)}] {alg:>6} {base:>9}: exit {row['exit']}, "
                   f"idleness avg {fmt(row.get('avg'))} max {fmt(row.get('max'))}, legs {legs(row)}, "
-                  f"{row.get('events', '')}, {row['wall_s']} wall s" + (f"  {row['error']}" if "error" in row else ""),
+                  f"{row.get('events', '')} {row.get('lost', '')}, vertices seen {row.get('seen')}/{row.get('n')}, "
+                  f"{row['wall_s']} wall s" + (f"  {row['error']}" if "error" in row else ""),
                   flush=True)
     print(f"\n{inst.name}, {args.robots} robots, {args.duration:g} sim s at --speed max; kinematic speed_cv "
-          f"{args.speed_cv:g}; {time.monotonic() - t0:.0f} wall s in all\n")
+          f"{args.speed_cv:g}; extra flags {args.extra or '-'}; {time.monotonic() - t0:.0f} wall s in all\n")
     print("| strategy | base | idleness avg | idleness max | legs / length: mean (min-max) | lost or stalled "
-          "| wall s |")
-    print("|---|---|---|---|---|---|---|")
+          "(robots lost) | vertices visited | wall s |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['algorithm']} | {r['base']} | {fmt(r.get('avg'))} | {fmt(r.get('max'))} | {legs(r)} | "
-              f"{r.get('events', 'failed')} | {r['wall_s']} |")
+              f"{r.get('events', 'failed')} {r.get('lost') or ''} | {r.get('seen', '-')}/{r.get('n', '-')} | "
+              f"{r['wall_s']} |")
     args.csv.parent.mkdir(parents=True, exist_ok=True)
     keys = sorted({k for r in rows for k in r})
     with open(args.csv, "w", newline="") as fh:
