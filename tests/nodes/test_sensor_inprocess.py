@@ -67,6 +67,9 @@ def test_monitor_counts_what_fake_sensors_report(ros):
     horizon = 2000.0
     ros.run_clock(horizon, dt=20.0, settle=settle)
     sent = [r for s in sensors for r in s.sent]
+    # settle waits for the monitor; this test's own reader may be a message behind it (seen in a loaded CI run:
+    # 295 of 296), so it gets a few wall s more, and a report seen twice would still fail the equality
+    ros.spin_until(lambda: len(reports) >= len(sent), timeout=10)
     assert len(sent) > 30 and len(reports) == len(sent)  # the team saw each report once, from the robots
     # independent count: distinct events, each at its first report time, up to now - lag
     first: dict[str, tuple[object, float]] = {}
