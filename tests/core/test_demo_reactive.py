@@ -152,6 +152,20 @@ def check_ideal_moves(rows, inst, team=None) -> None:
             assert a1 - a0 == pytest.approx(L[u, w]), (r, u, w)
 
 
+def leg_ratios(rows, inst, min_visits: int, robots: int = 4) -> np.ndarray:
+    """A base's legs: every robot has ``min_visits`` visits or more, consecutive ones at neighbours; the time
+    between them over the edge's length."""
+    L = inst.length_matrix
+    ratios = []
+    for r in range(robots):
+        seq = sorted((a, v) for rr, v, a, _ in rows if rr == r)
+        assert len(seq) >= min_visits, (r, len(seq))
+        for (a0, u), (a1, w) in zip(seq, seq[1:]):
+            assert np.isfinite(L[u, w]) and u != w, (r, u, w)  # a neighbour each time
+            ratios.append((a1 - a0) / L[u, w])
+    return np.array(ratios)
+
+
 @pytest.fixture(scope="module")
 def hcr_run(tmp_path_factory):
     BENCH_MAPS = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks" / "patrolling_sim_maps"
@@ -217,14 +231,7 @@ def test_hcr_on_noisy_bases(tmp_path, bench_maps):
     inst = load_instance(bench_maps / "grid.graph")
     s = json.loads((out / "summary.json").read_text())
     rows = read_visits(out / "visits.csv", inst)
-    L = inst.length_matrix
-    ratios = []
-    for r in range(4):
-        seq = sorted((a, v) for rr, v, a, _ in rows if rr == r)
-        assert len(seq) > 5, r
-        for (a0, u), (a1, w) in zip(seq, seq[1:]):
-            assert np.isfinite(L[u, w]) and u != w, (r, u, w)  # a neighbour each time
-            ratios.append((a1 - a0) / L[u, w])
+    ratios = leg_ratios(rows, inst, min_visits=6)
     assert 0.85 < float(np.mean(ratios)) < 1.15 and float(np.std(ratios)) > 0.05, ratios  # noisy, unbiased
     check_idleness(s, rows, inst)
 
@@ -270,14 +277,7 @@ def test_hcr_on_irsim_bases(tmp_path, bench_maps):
     inst = load_instance(bench_maps / "grid.graph")
     s = json.loads((out / "summary.json").read_text())
     rows = read_visits(out / "visits.csv", inst)
-    L = inst.length_matrix
-    ratios = []
-    for r in range(4):
-        seq = sorted((a, v) for rr, v, a, _ in rows if rr == r)
-        assert len(seq) > 6, r  # 800 / 76 = 10 legs at most
-        for (a0, u), (a1, w) in zip(seq, seq[1:]):
-            assert np.isfinite(L[u, w]) and u != w, (r, u, w)
-            ratios.append((a1 - a0) / L[u, w])
+    ratios = leg_ratios(rows, inst, min_visits=7)  # 800 / 76: 10 legs at most
     assert min(ratios) > 0.85 and 0.95 < float(np.mean(ratios)) < 1.15 and max(ratios) < 2.0, ratios
     assert not [e for e in s["status"] if e["event"] in ("robot_lost", "stalled")], s["status"]
     check_idleness(s, rows, inst)
