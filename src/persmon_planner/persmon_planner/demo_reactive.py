@@ -62,12 +62,9 @@ def irsim_patience(specs: list, robots: int, await_goal: float) -> list:
     sim s of each other held it for over 10 wall s, the clock's stalled-reporter rule and the monitor's stuck
     rule (10 wall s each) fired, and the run was cut.  Both rules wait ``robots * await_goal + 10`` wall s here
     (30 for 4 robots): a hung node is found later, a slow round trip is not taken for one."""
-    from dataclasses import replace
+    from .scenario import patient
 
-    patience = robots * await_goal + 10.0
-    key = {"clock": "stall_timeout", "monitor": "stuck_timeout"}
-    return [replace(s, parameters={**s.parameters, key[s.executable]: max(
-        float(s.parameters.get(key[s.executable], 10.0)), patience)}) if s.executable in key else s for s in specs]
+    return [patient(s, robots * await_goal + 10.0) for s in specs]
 
 
 def reactive_motion_params(inst, engine: str) -> tuple[dict, dict]:
@@ -138,16 +135,15 @@ def run_reactive_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
     from .demo_processes import attrition_params
 
     att = attrition_params(args, robots, duration)
+    base_extra, robot_extra = reactive_motion_params(inst, args.engine) if args.motion == "base" else ({}, {})
     rp = {}
     for k in range(robots):
         rp[k] = {**comm, **att.get(k, {})}
         if args.motion == "base":
             rp[k]["stall_timeout"] = max(60.0, 2 * (args.speed or 1000.0))
-            rp[k].update(reactive_motion_params(inst, args.engine)[1])
+            rp[k].update(robot_extra)
     base_params = {"speed_cv": float(args.speed_cv), "stop_rate": float(args.stop_rate),
-                   "stop_mean": float(args.stop_mean), "engine": args.engine}
-    if args.motion == "base":
-        base_params.update(reactive_motion_params(inst, args.engine)[0])
+                   "stop_mean": float(args.stop_mean), "engine": args.engine, **base_extra}
     pace = reactive_pace(args, inst)
     specs = patrol_nodes(robots=robots, instance=inst_path, kind="reactive", algorithm=args.algorithm,
                          seed=int(getattr(args, "seed", 0) or 0),

@@ -182,6 +182,18 @@ def patrol_nodes(
     return nodes + extra
 
 
+PATIENCE_KEYS = {"clock": "stall_timeout", "monitor": "stuck_timeout"}
+
+
+def patient(spec: NodeSpec, wall_s: float) -> NodeSpec:
+    """``spec`` with the rule that gives up on a silent node waiting at least ``wall_s`` (the clock's stalled
+    reporter, the monitor's stuck robot; both 10 wall s by default, never lowered); other nodes unchanged."""
+    key = PATIENCE_KEYS.get(spec.executable)
+    if key is None:
+        return spec
+    return replace(spec, parameters={**spec.parameters, key: max(float(spec.parameters.get(key, 10.0)), wall_s)})
+
+
 def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) -> list[NodeSpec]:
     """The robot nodes of ``specs`` hosted ``per_process`` to a ``persmon-fleet`` process (one executor,
     each robot still its own node, namespace, parameters and liveliness); ``per_process`` <= 1 leaves
@@ -201,11 +213,10 @@ def fleets(specs: list[NodeSpec], per_process: int, keep: tuple[int, ...] = ()) 
     out: list[NodeSpec] = []
     for s in specs:
         if s.executable == "clock" and "wait_for" in s.parameters and cut:
-            s = replace(s, parameters={**s.parameters, "wait_for": max(0, int(s.parameters["wait_for"]) - cut),
-                                       "stall_timeout": max(float(s.parameters.get("stall_timeout", 10.0)), patience)})
+            s = patient(replace(s, parameters={**s.parameters,
+                                               "wait_for": max(0, int(s.parameters["wait_for"]) - cut)}), patience)
         if s.executable == "monitor" and groups:
-            s = replace(s, parameters={**s.parameters,
-                                       "stuck_timeout": max(float(s.parameters.get("stuck_timeout", 10.0)), patience)})
+            s = patient(s, patience)
         g = next((g for g in groups if g and g[0] is s), None)
         if g is not None:
             ids = [int(m.parameters["robot_id"]) for m in g]
