@@ -60,10 +60,60 @@ def _join(path: str, key: str) -> str:
     return f"{path}.{key}" if path else key
 
 
+def _tree_fine(doc: Any, max_depth: int) -> bool:
+    """True when :func:`check_tree` has nothing to refuse in ``doc``: the same walk without building a path
+    for every element (most of check_tree's cost on a long list of numbers).  False on anything it is not
+    sure of (a refusal, a dict subclass, a type it does not know): check_tree then walks again, naming the
+    path."""
+    stack: list[tuple[Any, int]] = [(doc, 0)]
+    pop, push = stack.pop, stack.append
+    bound = _INT_BOUND
+    while stack:
+        v, depth = pop()
+        tv = type(v)
+        if tv is dict:
+            if depth >= max_depth:
+                return False
+            items = v.values()
+            for k in v:
+                if type(k) is not str:
+                    return False
+        elif tv is list or tv is tuple:
+            if depth >= max_depth:
+                return False
+            items = v
+        elif tv is float:
+            if v - v != 0.0:  # NaN or an infinity (inf - inf is NaN)
+                return False
+            continue
+        elif tv is int:
+            if not -bound <= v < bound:
+                return False
+            continue
+        else:
+            return tv is str or tv is bool or v is None
+        for x in items:
+            tx = type(x)
+            if tx is float:
+                if x - x != 0.0:
+                    return False
+            elif tx is int:
+                if not -bound <= x < bound:
+                    return False
+            elif tx is dict or tx is list or tx is tuple:
+                push((x, depth + 1))
+            elif not (tx is str or tx is bool or x is None):
+                return False
+    return True
+
+
 def check_tree(doc: Any, limits: Limits = DEFAULT_LIMITS) -> None:
     """Refuse what JSON cannot carry or what would hurt later: nesting deeper than ``max_depth``,
     NaN and Infinity, integers of more than 64 bits, duplicated keys.  Iterative (no recursion);
-    raises MessageError naming the path (``robots[0].holds[2]: ...``)."""
+    raises MessageError naming the path (``robots[0].holds[2]: ...``).  A document with nothing to
+    refuse passes :func:`_tree_fine` and is walked once, without paths."""
+    if _tree_fine(doc, limits.max_depth):
+        return
     stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
     while stack:
         v, path, depth = stack.pop()

@@ -5,6 +5,7 @@ See README "Sensors" for the interface a sensor node implements.  No ROS.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -63,6 +64,44 @@ class DetectionReport(Message):
                            for k, e in enumerate(_list(_req(d, "events", ""), "events", nonempty=True))])
 
 
+def _events_fine(items: list, since: float, t: float) -> list[TruthEvent] | None:
+    """The events of a TruthEvents document when every one is well formed, else None (the checking loop
+    of :meth:`TruthEvents.parse` then finds the first fault and names it): the world sends thousands of
+    events at a time, and building a path string per field was most of their parsing."""
+    out = []
+    bound = 2**63
+    for e in items:
+        if type(e) is not dict:
+            return None
+        try:
+            i, v, start, dur = e["id"], e["vertex"], e["start"], e["duration"]
+        except KeyError:
+            return None
+        ts, td, tv = type(start), type(dur), type(v)
+        if (type(i) is not int or not 0 <= i < bound or not (tv is str or (tv is int and -bound <= v < bound))
+                or not (ts is float or ts is int) or not (td is float or td is int)):
+            return None
+        try:
+            start, dur = float(start), float(dur)
+        except OverflowError:
+            return None
+        if not (since <= start <= t and 0.0 <= dur < math.inf):  # NaN fails both comparisons
+            return None
+        out.append(TruthEvent(id=i, vertex=v, start=start, duration=dur))
+    return out
+
+
+def _event(e: Any, p: str, since: float, t: float) -> TruthEvent:
+    """One event of a TruthEvents document, checked field by field (``p``: its path in the document)."""
+    e = _dict(e, p)
+    start = _num(_req(e, "start", p + "."), f"{p}.start", minimum=0.0)
+    if not since <= start <= t:
+        raise MessageError(f"{p}.start: must lie in [since, time] = [{since}, {t}], got {start}")
+    return TruthEvent(id=_int(_req(e, "id", p + "."), f"{p}.id", minimum=0),
+                      vertex=_vid(_req(e, "vertex", p + "."), f"{p}.vertex"), start=start,
+                      duration=_num(_req(e, "duration", p + "."), f"{p}.duration", minimum=0.0))
+
+
 @dataclass
 class TruthEvent:
     id: int
@@ -102,16 +141,10 @@ class TruthEvents(Message):
         t = _num(_req(d, "time", ""), "time", minimum=0.0)
         if t < since:
             raise MessageError(f"time: must be >= since ({since}), got {t}")
-        evs = []
-        for k, e in enumerate(_list(_req(d, "events", ""), "events")):
-            p = f"events[{k}]"
-            e = _dict(e, p)
-            start = _num(_req(e, "start", p + "."), f"{p}.start", minimum=0.0)
-            if not since <= start <= t:
-                raise MessageError(f"{p}.start: must lie in [since, time] = [{since}, {t}], got {start}")
-            evs.append(TruthEvent(id=_int(_req(e, "id", p + "."), f"{p}.id", minimum=0),
-                                  vertex=_vid(_req(e, "vertex", p + "."), f"{p}.vertex"), start=start,
-                                  duration=_num(_req(e, "duration", p + "."), f"{p}.duration", minimum=0.0)))
+        items = _list(_req(d, "events", ""), "events")
+        evs = _events_fine(items, since, t)
+        if evs is None:
+            evs = [_event(e, f"events[{k}]", since, t) for k, e in enumerate(items)]
         params = {}
         for key in ("psi", "duration_scale"):
             params[key] = {k: _num(v, f"{key}.{k}", minimum=0.0) for k, v in _dict(d.get(key, {}), key).items()}
