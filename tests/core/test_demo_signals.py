@@ -134,6 +134,36 @@ def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode
     assert not left and "on_shutdown" in text, text
 
 
+@pytest.mark.parametrize("mode", ["normal", "hang"])
+def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path, mode):
+    """SIGINT to a node run by hand (no supervisor): it ends at once (code 0); one whose shutdown hangs is
+    ended ``$PERSMON_SHUTDOWN_GRACE`` (1) s after it with code 1, and stderr shows where it hung."""
+    log, err = tmp_path / "child.log", tmp_path / "child.err"
+    env = {k: v for k, v in os.environ.items() if k != "PERSMON_SUPERVISOR_PID"}
+    env["PERSMON_SHUTDOWN_GRACE"] = "1"
+    with open(log, "w") as out, open(err, "w") as fh:
+        p = subprocess.Popen([sys.executable, "-c", CHILD, mode], stdout=out, stderr=fh, env=env)
+    end = time.monotonic() + 60
+    while "up" not in log.read_text() and time.monotonic() < end:
+        time.sleep(0.1)
+    assert "up" in log.read_text(), log.read_text() + err.read_text()
+    time.sleep(0.5)  # spinning
+    p.send_signal(signal.SIGINT)
+    try:
+        code = p.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        raise
+    assert "on_shutdown" in log.read_text()
+    if mode == "normal":
+        assert code == 0, err.read_text()
+        assert "did not end" not in err.read_text()
+    else:
+        assert code == 1, err.read_text()
+        text = err.read_text()
+        assert "did not end within 1 s of its shutdown" in text and "in on_shutdown" in text, text
+
+
 def test_stop_order_monitor_first_recorder_last(tmp_path):
     """``stop``: the monitor exits before any robot gets SIGINT (robots leaving under a running monitor
     would be reported lost at the end of every run), the recorder only after all the others."""

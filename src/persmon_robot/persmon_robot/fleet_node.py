@@ -103,7 +103,7 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from persmon_planner.nodes.common import TolerantExecutor, watch_supervisor
+    from persmon_planner.nodes.common import TolerantExecutor, watch_shutdown, watch_supervisor
 
     from .robot_node import RobotNode
 
@@ -121,6 +121,7 @@ def main(args: list[str] | None = None) -> int:
         p.error(str(exc))
     rclpy.init(args=["persmon-fleet", *ros])
     watch_supervisor()
+    watch_shutdown()
     nodes: list[RobotNode] = []
     code = 0
     executor = TolerantExecutor()

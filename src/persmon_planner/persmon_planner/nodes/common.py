@@ -337,6 +337,34 @@ def watch_supervisor(grace: float | None = None, period: float = 0.5) -> threadi
     return t
 
 
+def watch_shutdown(context: Any = None, grace: float | None = None, period: float = 0.5) -> threading.Thread:
+    """Bound the time a node takes to end once its ROS context is shut down (SIGINT, SIGTERM, the supervisor).
+
+    A CI run once saw the lib/ planner, idle, not exit within 30 s of SIGINT, with nothing in its log after
+    it (cause not found; it passed 6 of 6 runs alone).  This daemon thread polls ``context.ok()`` and, once
+    it is false, gives the node ``grace`` s (default ``$PERSMON_SHUTDOWN_GRACE`` or 20: the monitor's final
+    files and the recorder's bag are written in that time) to finish; after that it prints every thread's
+    stack to stderr, which shows where the shutdown hung, and ends the process with ``os._exit(1)``."""
+    import faulthandler
+
+    ctx = context or rclpy.get_default_context()
+    if grace is None:
+        grace = float(os.environ.get("PERSMON_SHUTDOWN_GRACE", "20"))
+
+    def run() -> None:
+        while ctx.ok():
+            time.sleep(period)
+        time.sleep(grace)
+        print(f"persmon: the node did not end within {grace:g} s of its shutdown; its threads:", file=sys.stderr,
+              flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        os._exit(1)
+
+    t = threading.Thread(target=run, name="persmon-shutdown-watch", daemon=True)
+    t.start()
+    return t
+
+
 class TolerantExecutor(SingleThreadedExecutor):
     """rclpy's single-threaded executor, except that a message rclpy fails to take off the middleware is logged
     (``log``) and dropped (counted in ``dropped``) instead of ending the process.
@@ -369,9 +397,11 @@ class TolerantExecutor(SingleThreadedExecutor):
 def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
               on_shutdown: Callable[[Node], None] | None = None) -> int:
     """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style); started by the
-    demo, the node also ends when the demo is gone (:func:`watch_supervisor`)."""
+    demo, the node also ends when the demo is gone (:func:`watch_supervisor`); a shutdown that hangs ends the
+    process after a grace (:func:`watch_shutdown`)."""
     rclpy.init(args=args)
     watch_supervisor()
+    watch_shutdown()
     node = None
     code = 0
     try:
