@@ -35,6 +35,23 @@ def test_clock_runs_from_start_and_exits_at_stop_at(ros):
     assert max(got) == 50.0  # nothing after stop_at
 
 
+def test_time_starts_from_start_itself_for_a_subscriber_matched_last(ros):
+    """``wait_for`` 1: the one subscriber's match starts time, so it may have heard no held time; its first
+    /clock is ``start`` exactly, never start plus the wall time of one tick (a robot with ``rejoin`` takes its
+    first /clock for the time it joined, and skipped its visits at ``start``: seen in ``persmon demo``).  Fails
+    on the old clock, whose first message after the start was start + 13 us * speed."""
+    node = ros.add(ClockNode(context=ros.context, parameter_overrides=[
+        Parameter("start", value=5.0), Parameter("speed", value=1000.0), Parameter("rate", value=50.0),
+        Parameter("wait_for", value=1)]))
+    ros.spin(0.3)  # held at start, nobody listening
+    assert not node.started
+    got: list[float] = []
+    ros.driver.create_subscription(Clock, "/clock", lambda m: got.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    assert ros.spin_until(lambda: node.started, timeout=20)
+    assert ros.spin_until(lambda: got and got[-1] > 5.0, timeout=10)
+    assert got[0] == 5.0 and all(b >= a for a, b in zip(got, got[1:])), got[:3]
+
+
 def test_lockstep_clock_never_runs_a_window_past_the_slowest_reporter_and_sends_still_time_rarely(ros):
     """pace lockstep at full speed (speed 0): every /clock value is at most ``window`` past the progress
     reported before it; while the reporter stands still, time stands still and is re-sent only at the

@@ -148,7 +148,13 @@ class ClockNode(DescribedNode):
                 return
             self.get_logger().info(f"clock: {self.pub.get_subscription_count()} subscribers, starting")
             self.started = True
+            # time starts from `start` itself: the subscriber whose match started it has heard no held time,
+            # and a robot with ``rejoin`` takes its first /clock for the time it joined (a first message of
+            # start + 13 us * speed once cost a robot its visit at t = 0)
             self.t0 = self.last_wall = time.monotonic()
+            self.last_sent, self.last_sent_wall = self.t, self.t0
+            self.publish(self.t)
+            return
         if not self.done:
             self.t = max(self.t, self.advance())
             if self.stop_at and self.t >= self.stop_at:
