@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 
 _LIMIT = "refuse received documents larger than this, before any work (persmon_msgs_json.Limits)"
@@ -153,6 +154,7 @@ NODE_PARAMETERS: dict[str, dict[str, str]] = {
                 "objective": "Markov objective: random, adversarial f2/f3 ...",
                 "seed": "seed of randomised planners"},
     "monitor": {"report_period": "sim s between latency and detection reports",
+                "tick": "wall s between the monitor's steps (its lockstep progress among them)",
                 "stop_at": "sim s at which the run ends and the files are final (0 = never)"},
     "clock": {"rate": "/clock messages per wall s", "speed": "sim s per wall s (0 in lockstep: as fast as possible)",
               "start": "first sim time", "stop_at": "sim s at which the clock stops (0 = never)",
@@ -177,9 +179,27 @@ def describe(node: str, name: str) -> str:
 
 
 class DescribedNode(Node):
-    """A Node whose parameters carry their descriptions (``PARAM_DOCS``: its key in NODE_PARAMETERS)."""
+    """A Node whose parameters carry their descriptions (``PARAM_DOCS``: its key in NODE_PARAMETERS).
+
+    Its publishers and subscriptions (rclpy's own among them: /parameter_events, /rosout, the time source's
+    /clock) are made without rclpy's default QoS-event handlers unless ``event_callbacks`` is given.  Those
+    handlers only log an incompatible QoS or type, and rclpy's executor puts each of them (two per endpoint:
+    26 on a robot, 32 on the monitor) in its wait set again at every wake-up: without them an idle robot
+    costs 0.95 instead of 1.36 ms of CPU per wake-up here (``bench/node_wakeups.py``).  A reader with
+    incompatible QoS (``ros2 topic echo`` with the wrong durability, say) still logs the mismatch itself."""
 
     PARAM_DOCS: ClassVar[str] = ""
+
+    def create_publisher(self, *args: Any, event_callbacks: PublisherEventCallbacks | None = None, **kwargs: Any):
+        if event_callbacks is None:
+            event_callbacks = PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(*args, event_callbacks=event_callbacks, **kwargs)
+
+    def create_subscription(self, *args: Any, event_callbacks: SubscriptionEventCallbacks | None = None,
+                            **kwargs: Any):
+        if event_callbacks is None:
+            event_callbacks = SubscriptionEventCallbacks(use_default_callbacks=False)
+        return super().create_subscription(*args, event_callbacks=event_callbacks, **kwargs)
 
     def declare_parameter(self, name: str, value: Any = None, descriptor: ParameterDescriptor | None = None,
                           ignore_override: bool = False):
