@@ -1,4 +1,4 @@
-"""Chaos (issue 23): over 20,000 sim s with 4 robots a random node (planner, monitor, world, a robot) is SIGKILLed
+"""Chaos (issue 23): over 12,000 sim s with 4 robots a random node (planner, monitor, world, a robot) is SIGKILLed
 every 1,000-3,000 sim s and respawned (tools/chaos.py, the supervisor of ``persmon demo --respawn``).  Every visit
 a robot published, recorded by an independent subscriber, is in visits.csv exactly once, and the monitor's
 latency table equals a recomputation from those visits.  Lockstep clock: the result does not depend on load."""
@@ -26,16 +26,19 @@ def test_max_gaps_by_hand():
     assert tool.max_gaps(["a", "b", "c"], visits) == {"a": 2.0, "b": None, "c": None}
 
 
-@pytest.mark.heavy(126)
+@pytest.mark.heavy(80)
 @pytest.mark.timeout(900)
 def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_path):
     """Simulated time goes on while a victim respawns (that outage is the point: visits made while the monitor is
-    down must reach it), and a respawn costs wall seconds, so how many kills fit in 20,000 sim s depends on the
-    machine: 4 in a CI run at load 20 (the old test asked for 5).  The victims come in the order of the seed whatever
-    the timing (seed 10: robot, monitor, world, robot, planner), so three kills already cover a robot, the
-    monitor and the world, and three is what the test asks for."""
+    down must reach it), and a respawn costs wall seconds, so how many kills fit depends on the machine: 4 in
+    20,000 sim s in a CI run at load 20 (the old test asked for 5).  The victims come in the order of the seed
+    whatever the timing (seed 10: robot, monitor, world, robot, planner), so three kills already cover a robot,
+    the monitor and the world, and three is what the test asks for.  Seed 10 draws the kills at 2143, 4108 and
+    5520 sim s when every victim is back in time; kills stop 1000 sim s before the end, so 12,000 sim s (it
+    was 20,000: 164 CPU s here, most of the suite's longest test) still fits the third kill when each of the
+    first two respawns takes up to 4400 sim s (22 wall s at 200x)."""
     tool = load_tool()
-    res = tool.run_chaos(tmp_path / "chaos", duration=20_000.0, robots=4, speed=200.0, seed=10, timeout=800.0,
+    res = tool.run_chaos(tmp_path / "chaos", duration=12_000.0, robots=4, speed=200.0, seed=10, timeout=800.0,
                          quiet=True)
     kinds = [k["node"].split("_")[1] for k in res["kills"]]
     assert len(res["kills"]) >= 3 and len(res["restarts"]) >= len(res["kills"]), res["kills"]

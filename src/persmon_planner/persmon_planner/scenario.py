@@ -56,6 +56,7 @@ class NodeSpec:
         return json.dumps(doc, indent=1) + "\n"
 
 
+MONITOR_FREE_TICK = 0.1  # wall s between the monitor's steps on a free clock (each is a wake-up, bench/node_wakeups.py)
 LOCKSTEP_TICK = 0.25  # wall s between a lockstep walk robot's timer steps (it also steps on each /clock jump)
 
 
@@ -142,7 +143,9 @@ def patrol_nodes(
                   "stop_at": float(stop_at),
                   "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
                   # a lockstep clock at full speed waits for the monitor: files less often
-                  "write_period": 5.0 if pace == "lockstep" else 1.0, **(monitor_params or {})}),
+                  "write_period": 5.0 if pace == "lockstep" else 1.0,
+                  # a free clock does not wait for the monitor's progress: it steps 10 times a wall s, not 50
+                  **({"tick": MONITOR_FREE_TICK} if pace != "lockstep" else {}), **(monitor_params or {})}),
         NodeSpec("persmon_planner", "world", "persmon-world", "persmon_world",
                  {"event_rate": float(event_rate), **(world_params or {})}),
     ]

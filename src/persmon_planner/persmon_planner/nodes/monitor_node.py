@@ -78,7 +78,9 @@ class MonitorNode(MonitorInputs, DescribedNode):
     (map units; default 2, the peer's), ``interference_dt`` (sim s between position samples; 0 = from the
     speeds), ``field_period`` (wall s between recomputations while running; the final summary is exact).
     ``dedup_window`` (sim s: a robot's visits this close to its latest are recognised when repeated),
-    ``replay_period`` (wall s between replay requests until every robot of the plan has answered; 0 = never)."""
+    ``replay_period`` (wall s between replay requests until every robot of the plan has answered; 0 = never);
+    ``tick`` (wall s between the monitor's steps: liveness, reports, files, and its progress, which a
+    lockstep clock paces by, so ``persmon demo`` keeps the default 0.02 there and takes 0.1 on a free clock)."""
 
     PARAM_DOCS = "monitor"
 
@@ -148,7 +150,10 @@ class MonitorNode(MonitorInputs, DescribedNode):
             subscribe_json(self, TruthEvents, topics.TRUTH_EVENTS, self.on_truth, stream_qos()),
             subscribe_json(self, Detection, topics.DETECTIONS, self.on_detection, 10),
         ]
-        self.timer = self.create_timer(0.02, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        tick = float(self.declare_parameter("tick", 0.02).value)
+        if not tick > 0:
+            raise ValueError(f"tick must be > 0 wall s, got {tick}")
+        self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # ------------------------------------------------------------------ inputs
     def on_instance(self, msg: InstanceMsg) -> None:
