@@ -164,6 +164,27 @@ def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path,
         assert "did not end within 1 s of its shutdown" in text and "in on_shutdown" in text, text
 
 
+def test_spin_node_that_has_returned_does_not_end_its_process_later(tmp_path):
+    """A program (a test, say) that ran ``spin_node`` and goes on after it: the shutdown watch ends with the
+    node's clean-up, so ``$PERSMON_SHUTDOWN_GRACE`` later the program is still there (a pytest worker that
+    had run ``spin_node`` in-process was ended 20 s later, in the middle of another test)."""
+    code = ("import os, sys, threading, time\n"
+            "import rclpy, rclpy.node\n"
+            "from persmon_planner.nodes.common import spin_node\n"
+            "def factory():\n"
+            "    node = rclpy.node.Node('persmon_watch_probe3')\n"
+            "    threading.Timer(0.5, rclpy.try_shutdown).start()\n"
+            "    return node\n"
+            "print('spin_node', spin_node(factory), flush=True)\n"
+            "time.sleep(2.0)\n"
+            "print('still here', flush=True)\n")
+    env = {k: v for k, v in os.environ.items() if k != "PERSMON_SUPERVISOR_PID"}
+    env["PERSMON_SHUTDOWN_GRACE"] = "0.3"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 0 and "spin_node 0" in r.stdout and "still here" in r.stdout, r.stdout + r.stderr
+    assert "did not end" not in r.stderr
+
+
 def test_stop_order_monitor_first_recorder_last(tmp_path):
     """``stop``: the monitor exits before any robot gets SIGINT (robots leaving under a running monitor
     would be reported lost at the end of every run), the recorder only after all the others."""

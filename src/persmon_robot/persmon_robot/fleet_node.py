@@ -121,7 +121,7 @@ def main(args: list[str] | None = None) -> int:
         p.error(str(exc))
     rclpy.init(args=["persmon-fleet", *ros])
     watch_supervisor()
-    watch_shutdown()
+    finished = watch_shutdown()
     nodes: list[RobotNode] = []
     code = 0
     executor = TolerantExecutor()
@@ -145,9 +145,12 @@ def main(args: list[str] | None = None) -> int:
         code = 1
     finally:
         executor.shutdown(timeout_sec=1.0)
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            finished.set()
     return code
 
 

@@ -337,32 +337,35 @@ def watch_supervisor(grace: float | None = None, period: float = 0.5) -> threadi
     return t
 
 
-def watch_shutdown(context: Any = None, grace: float | None = None, period: float = 0.5) -> threading.Thread:
+def watch_shutdown(context: Any = None, grace: float | None = None, period: float = 0.5) -> threading.Event:
     """Bound the time a node takes to end once its ROS context is shut down (SIGINT, SIGTERM, the supervisor).
 
     A CI run once saw the lib/ planner, idle, not exit within 30 s of SIGINT, with nothing in its log after
     it (cause not found; it passed 6 of 6 runs alone).  This daemon thread polls ``context.ok()`` and, once
     it is false, gives the node ``grace`` s (default ``$PERSMON_SHUTDOWN_GRACE`` or 20: the monitor's final
     files and the recorder's bag are written in that time) to finish; after that it prints every thread's
-    stack to stderr, which shows where the shutdown hung, and ends the process with ``os._exit(1)``."""
+    stack to stderr, which shows where the shutdown hung, and ends the process with ``os._exit(1)``.
+    Setting the returned event (the node's ``main`` has finished its clean-up) ends the watch: a node run
+    inside another program (a test) must not end that program later."""
     import faulthandler
 
     ctx = context or rclpy.get_default_context()
     if grace is None:
         grace = float(os.environ.get("PERSMON_SHUTDOWN_GRACE", "20"))
+    finished = threading.Event()
 
     def run() -> None:
-        while ctx.ok():
+        while ctx.ok() and not finished.is_set():
             time.sleep(period)
-        time.sleep(grace)
+        if finished.wait(grace):
+            return
         print(f"persmon: the node did not end within {grace:g} s of its shutdown; its threads:", file=sys.stderr,
               flush=True)
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         os._exit(1)
 
-    t = threading.Thread(target=run, name="persmon-shutdown-watch", daemon=True)
-    t.start()
-    return t
+    threading.Thread(target=run, name="persmon-shutdown-watch", daemon=True).start()
+    return finished
 
 
 class TolerantExecutor(SingleThreadedExecutor):
@@ -401,7 +404,7 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     process after a grace (:func:`watch_shutdown`)."""
     rclpy.init(args=args)
     watch_supervisor()
-    watch_shutdown()
+    finished = watch_shutdown()
     node = None
     code = 0
     try:
@@ -417,9 +420,12 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     except SystemExit as exc:  # a node may finish on its own (e.g. the clock's stop_at)
         code = int(exc.code or 0)
     finally:
-        if node is not None:
-            if on_shutdown is not None:
-                on_shutdown(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                if on_shutdown is not None:
+                    on_shutdown(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
+        finally:
+            finished.set()
     return code
