@@ -129,8 +129,16 @@ def back(out: Path, name: str, restarts: int) -> bool:
 
 def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: float = 200.0, seed: int = 0,
               every: tuple[float, float] = (1000.0, 3000.0), victims=VICTIMS, timeout: float = 900.0,
-              window: float = 200.0, quiet: bool = False) -> dict:
-    """Run the chaos; returns kills, restarts, the published visits, the monitor's rows and summary, checks."""
+              window: float = 200.0, quiet: bool = False, settle: float | None = None) -> dict:
+    """Run the chaos; returns kills, restarts, the published visits, the monitor's rows and summary, checks.
+
+    ``settle``: wall s, at the end, that the clock waits for the monitor's progress to reach the end (its
+    ``drain_timeout``; default 30) and this function then waits for the monitor's "caught up" (default 60).
+    After the monitor was killed and resumed, its count of received visits stayed 3-5 below the sent count
+    of robots that were never killed (seen in a 12,000 sim s run; cause not found, maybe visits heard before
+    the resumed monitor's first progress report of their robot, which that report's count replaces), so
+    neither happened and both waits ran out; the run is judged by the comparison of the visits themselves
+    below, once every node has stopped and written its files."""
     from persmon_msgs_json.auth import write_key
     from persmon_planner.demo_processes import fresh_run, launch, respawn, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
@@ -148,6 +156,9 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
                          # a robot's first visits wait for its readers: the monitor, the world and this subscriber
                          # (a respawned robot would otherwise publish before the subscriber has matched it)
                          robot_params={k: {"visit_readers": 3} for k in range(robots)})
+    for s_ in specs:
+        if s_.executable == "clock" and settle is not None:
+            s_.parameters["drain_timeout"] = float(settle)
     rng = random.Random(seed)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     listener = Listener()  # before the nodes: it hears every visit from the first
@@ -193,7 +204,7 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
         # the monitor's own "caught up" (received >= sent per robot) is approximate across restarts (a restarted
         # monitor or robot counts the earlier visits as received when it first hears the robot's progress), so
         # it is recorded, not required; the check below compares the visits themselves
-        caught = wait_caught_up(out, duration, timeout=60.0)
+        caught = wait_caught_up(out, duration, timeout=60.0 if settle is None else settle)
         listener.spin(1.0)
         if not caught:
             say("chaos: the monitor's liveness did not report caught up")

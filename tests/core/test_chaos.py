@@ -36,10 +36,12 @@ def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_
     the monitor and the world, and three is what the test asks for.  Seed 10 draws the kills at 2143, 4108 and
     5520 sim s when every victim is back in time; kills stop 1000 sim s before the end, so 12,000 sim s (it
     was 20,000: 164 CPU s here, most of the suite's longest test) still fits the third kill when each of the
-    first two respawns takes up to 4400 sim s (22 wall s at 200x)."""
+    first two respawns takes up to 4400 sim s (22 wall s at 200x).  ``settle`` 10: the end waits for a
+    "caught up" that a resumed monitor's visit count does not reach (run_chaos's docstring; it cost 90 wall s
+    a run); the visits themselves are compared once every node has stopped."""
     tool = load_tool()
     res = tool.run_chaos(tmp_path / "chaos", duration=12_000.0, robots=4, speed=200.0, seed=10, timeout=800.0,
-                         quiet=True)
+                         quiet=True, settle=10.0)
     kinds = [k["node"].split("_")[1] for k in res["kills"]]
     assert len(res["kills"]) >= 3 and len(res["restarts"]) >= len(res["kills"]), res["kills"]
     assert kinds[:3] == ["robot", "monitor", "world"], res["kills"]
