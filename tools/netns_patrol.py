@@ -49,6 +49,7 @@ V; and its team objective f is within ``--tolerance`` (5 %) of a clean run's wit
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import shutil
@@ -188,7 +189,7 @@ def start(specs, net: Net, out: Path) -> list:
         log = open(out / "logs" / f"{s.name}.log", "w")
         # a process group of its own (``ip netns exec`` execs the node), so demo.stop reaches it
         procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                               preexec_fn=_own_group)))
+                                               preexec_fn=functools.partial(_own_group, os.getpid()))))
     return procs
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
@@ -22,6 +23,22 @@ def children(pid: int) -> set[int]:
             except OSError:
                 continue
             if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(d.name))
+    return out
+
+
+def supervised_by(pid: int) -> set[int]:
+    """Every process whose environment names ``pid`` as its supervisor (the demo's nodes, its children or not:
+    a node the demo started as it was killed is re-parented at once)."""
+    want = f"PERSMON_SUPERVISOR_PID={pid}".encode()
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                env = (d / "environ").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if want in env and alive(int(d.name)):
                 out.add(int(d.name))
     return out
 
@@ -71,7 +88,11 @@ def test_sigkill_to_the_demo_leaves_no_orphan(tmp_path):
     p, kids = start_demo(tmp_path)
     p.kill()
     p.wait(timeout=30)
-    left = wait_gone(kids)
+    left = wait_gone(kids | supervised_by(p.pid))
+    end = time.monotonic() + 5  # and none it was starting at the kill turns up later
+    while time.monotonic() < end and not left:
+        left = supervised_by(p.pid)
+        time.sleep(0.2)
     who = {q: describe(q, tmp_path / "d" / "logs") for q in left}
     for q in left:  # do not leak them into the next test, but fail
         os.kill(q, signal.SIGKILL)
@@ -183,6 +204,48 @@ def test_spin_node_that_has_returned_does_not_end_its_process_later(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0 and "spin_node 0" in r.stdout and "still here" in r.stdout, r.stdout + r.stderr
     assert "did not end" not in r.stderr
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_child_whose_launcher_died_before_its_death_signal_was_set_ends_before_exec():
+    """demo_processes._own_group with the launcher's pid: a child that finds another parent (the launcher died
+    between fork and prctl, so PR_SET_PDEATHSIG will never fire) exits 143 instead of starting the node; the
+    control, with the right parent, runs."""
+    from persmon_planner.demo_processes import _own_group
+
+    orphan = subprocess.Popen([sys.executable, "-c", "print('ran')"], stdout=subprocess.PIPE, text=True,
+                              preexec_fn=functools.partial(_own_group, _dead_pid()))
+    out, _ = orphan.communicate(timeout=30)
+    assert orphan.returncode == 143 and "ran" not in out
+    control = subprocess.Popen([sys.executable, "-c", "print('ran')"], stdout=subprocess.PIPE, text=True,
+                               preexec_fn=functools.partial(_own_group, os.getpid()))
+    out, _ = control.communicate(timeout=30)
+    assert control.returncode == 0 and "ran" in out
+
+
+def test_a_node_whose_supervisor_was_gone_before_it_started_exits_at_once(tmp_path):
+    """``$PERSMON_SUPERVISOR_PID`` names a process that no longer exists: the node exits 143 at once (the orphan
+    clock of a SIGKILLed demo drove the next test's nodes); naming a live process that is not the parent (a
+    node run by hand from a demo's environment) changes nothing, the control."""
+    log = tmp_path / "child.log"
+    env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(_dead_pid()), PERSMON_SHUTDOWN_GRACE="1")
+    r = subprocess.run([sys.executable, "-c", CHILD, "normal"], capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 143 and "up" not in r.stdout, r.stdout + r.stderr
+    assert "was gone before this node started" in r.stderr
+    env["PERSMON_SUPERVISOR_PID"] = "1"  # alive, not our parent
+    with open(log, "w") as fh:
+        p = subprocess.Popen([sys.executable, "-c", CHILD, "normal"], stdout=fh, stderr=subprocess.STDOUT, env=env)
+    end = time.monotonic() + 60
+    while "up" not in log.read_text() and time.monotonic() < end and p.poll() is None:
+        time.sleep(0.1)
+    assert "up" in log.read_text() and p.poll() is None, log.read_text()
+    p.send_signal(signal.SIGINT)
+    assert p.wait(timeout=30) == 0
 
 
 def test_stop_order_monitor_first_recorder_last(tmp_path):

@@ -5,6 +5,7 @@ processes)."""
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import signal
@@ -80,10 +81,14 @@ def wait_ready(out: Path, specs, timeout: float) -> bool:
     return False
 
 
-def _own_group() -> None:
+def _own_group(parent: int | None = None) -> None:
     """In the child before exec: a session (and process group) of its own, so the caller's terminal
     signals and its timeout reach the demo, which stops the nodes itself; and (Linux) SIGTERM when
-    the demo dies, even by SIGKILL, so no node outlives it."""
+    the demo dies, even by SIGKILL, so no node outlives it.  ``parent``: the launching process's pid; a
+    child whose parent is already gone by the time the death signal is set (the demo killed while it
+    started its nodes) never gets that signal, so it ends here instead of running on as an orphan (seen:
+    a demo's clock, started as the demo was SIGKILLed, held its time at 0 until the next test's nodes on
+    the same ROS domain matched it, then drove their time at its own speed)."""
     os.setsid()
     try:
         import ctypes
@@ -91,6 +96,8 @@ def _own_group() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
+    if parent is not None and os.getppid() != parent:
+        os._exit(143)
 
 
 def launch(specs, out: Path, append: bool = False) -> list[tuple[str, subprocess.Popen]]:
@@ -100,6 +107,7 @@ def launch(specs, out: Path, append: bool = False) -> list[tuple[str, subprocess
     bindir = Path(sys.executable).parent
     (out / "logs").mkdir(parents=True, exist_ok=True)
     procs: list[tuple[str, subprocess.Popen]] = []
+    own_group = functools.partial(_own_group, os.getpid())
     try:
         for s in specs:
             exe = bindir / s.script
@@ -109,7 +117,7 @@ def launch(specs, out: Path, append: bool = False) -> list[tuple[str, subprocess
             cmd = [str(exe) if exe.exists() else s.script] + s.ros_args()
             with open(out / "logs" / f"{s.name}.log", "a" if append else "w") as log:
                 procs.append((s.name, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=_env(),
-                                                       preexec_fn=_own_group)))
+                                                       preexec_fn=own_group)))
     except BaseException:
         stop(procs)
         raise

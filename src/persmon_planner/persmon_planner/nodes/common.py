@@ -306,6 +306,16 @@ def subscribe_json(node: Node, cls: type[M] | tuple[type[M], ...], topic: str, c
 PARENT_ENV = "PERSMON_SUPERVISOR_PID"
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def watch_supervisor(grace: float | None = None, period: float = 0.5) -> threading.Thread | None:
     """A node started by ``persmon demo`` (``$PERSMON_SUPERVISOR_PID`` is its parent) must not outlive it.
 
@@ -313,11 +323,18 @@ def watch_supervisor(grace: float | None = None, period: float = 0.5) -> threadi
     the demo was SIGKILLed (which node, and why, unknown: the signal missed, or the shutdown hung).  This daemon
     thread notices the re-parenting itself: it shuts the ROS contexts down (the node's normal way out) and, if
     the process is still there ``grace`` s later (default ``$PERSMON_SUPERVISOR_GRACE`` or 10), ends it with
-    ``os._exit(143)`` (143 = killed by SIGTERM).  Nothing happens without the variable, or when it does not
-    name the parent (a node run by hand)."""
+    ``os._exit(143)`` (143 = killed by SIGTERM).  A node whose supervisor was already gone when it started
+    (the demo SIGKILLed while it launched its nodes) exits at once.  Nothing happens without the variable,
+    or when it names a live process that is not the parent (a node run by hand)."""
     want = os.environ.get(PARENT_ENV, "")
-    if not want.isdigit() or int(want) != os.getppid():
+    if not want.isdigit():
         return None
+    if int(want) != os.getppid():
+        if not _pid_alive(int(want)):  # started as the demo died: no death signal will come (demo_processes)
+            print(f"persmon: supervisor {want} was gone before this node started; exiting", file=sys.stderr,
+                  flush=True)
+            os._exit(143)
+        return None  # named, alive, not our parent: a node run by hand from a demo's environment
     if grace is None:
         grace = float(os.environ.get("PERSMON_SUPERVISOR_GRACE", "10"))
 
