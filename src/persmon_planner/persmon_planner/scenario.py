@@ -56,6 +56,11 @@ class NodeSpec:
         return json.dumps(doc, indent=1) + "\n"
 
 
+# /clock messages per wall s (``rate`` None): each wakes every node of the team.  A free clock's robots compute
+# their visits exactly whatever the step, so 20 (default demo: 12.9 instead of 14.1 CPU s here); a lockstep clock
+# moves at most once per message, so 50 keeps its top speed
+FREE_CLOCK_RATE = 20.0
+LOCKSTEP_CLOCK_RATE = 50.0
 MONITOR_FREE_TICK = 0.1  # wall s between the monitor's steps on a free clock (each is a wake-up, bench/node_wakeups.py)
 LOCKSTEP_TICK = 0.25  # wall s between a lockstep walk robot's timer steps (it also steps on each /clock jump)
 
@@ -69,7 +74,7 @@ def patrol_nodes(
     objective: str = "random",
     seed: int = 0,
     speed: float = 20.0,
-    rate: float = 50.0,
+    rate: float | None = None,
     stop_at: float = 0.0,
     output_dir: str = "",
     report_period: float = 10.0,
@@ -110,6 +115,8 @@ def patrol_nodes(
     machine a wake-up; its visits are exact whatever the step)."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
+    if rate is None:
+        rate = LOCKSTEP_CLOCK_RATE if pace == "lockstep" else FREE_CLOCK_RATE
     base = motion == "base"
     irsim = base and (base_params or {}).get("engine") == "irsim"  # one base_sim for all robots
     # ideal walk and reactive robots on a lockstep clock step on it
