@@ -181,12 +181,13 @@ def describe(node: str, name: str) -> str:
 class DescribedNode(Node):
     """A Node whose parameters carry their descriptions (``PARAM_DOCS``: its key in NODE_PARAMETERS).
 
-    Its publishers and subscriptions (rclpy's own among them: /parameter_events, /rosout, the time source's
+    Its publishers and subscriptions (rclpy's own among them: /parameter_events and the time source's
     /clock) are made without rclpy's default QoS-event handlers unless ``event_callbacks`` is given.  Those
     handlers only log an incompatible QoS or type, and rclpy's executor puts each of them (two per endpoint:
     26 on a robot, 32 on the monitor) in its wait set again at every wake-up: without them an idle robot
-    costs 0.95 instead of 1.36 ms of CPU per wake-up here (``bench/node_wakeups.py``).  A reader with
-    incompatible QoS (``ros2 topic echo`` with the wrong durability, say) still logs the mismatch itself."""
+    costs 0.77 instead of 1.21 ms of CPU per wake-up here (``bench/node_wakeups.py``, bench/README.md).  A
+    reader with incompatible QoS (``ros2 topic echo`` with the wrong durability, say) still logs the
+    mismatch itself."""
 
     PARAM_DOCS: ClassVar[str] = ""
 
