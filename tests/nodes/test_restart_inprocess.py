@@ -132,28 +132,6 @@ def test_robot_started_while_the_team_runs_rejoins_at_the_current_time(ros):
     assert theirs.min() < 500.0  # the control, started without rejoin, reports the plan's visits since t=0
 
 
-def test_a_first_run_with_a_history_file_reports_from_the_plans_start_however_late_its_clock(ros, tmp_path):
-    """``rejoin`` with a ``history_file`` that does not exist yet: this is the robot's first run, so a /clock
-    first heard at t = 500 (DDS matched it late) does not cost it its visits before; the same robot started
-    again (the file now there) rejoins at the time it hears."""
-    ros.add(PlannerNode(context=ros.context))
-    ros.run_clock(500.0, dt=100.0)
-    sent = ros.listen(topics.VISITS, stream_qos())
-    hist = P("history_file", str(tmp_path / "robot_0_history.jsonl"))
-    first = ros.add(RobotNode(context=ros.context, node_name="robot_0", parameter_overrides=[
-        P("robot_id", 0), P("rejoin", True), hist]))
-    assert not first.rejoin
-    ros.run_clock(600.0, dt=10.0, settle=lambda: not first.outbox)
-    assert ros.spin_until(lambda: len(visits_of(sent)) == first.sent, timeout=20)
-    mine = np.array([a for r, _, a, _, _ in visits_of(sent) if r == 0])
-    assert len(mine) > 3 and mine.min() < 500.0  # the plan's visits since t = 0
-    ros.pause(first)
-    first.destroy_node()
-    again = ros.add(RobotNode(context=ros.context, node_name="robot_0", parameter_overrides=[
-        P("robot_id", 0), P("rejoin", True), hist]))
-    assert again.rejoin  # a restart: the file its first run wrote is there
-
-
 @pytest.mark.parametrize("history", [True, False])
 def test_visits_a_killed_robot_never_sent_reach_the_monitor_from_its_next_run(ros, tmp_path, history):
     """Robot 0 waits for 5 readers (there are 2), so everything it queues stays in its outbox; SIGKILLed (paused

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -64,8 +63,7 @@ class RobotNode(DescribedNode):
     persmon_robot.replay; 0 = none); ``history_file`` (those visits also in this file: a robot started again
     loads it and sends them to the monitor, which drops repeats; '' = memory only); ``rejoin`` (a robot started
     while the team runs reports no visit before the first time it hears on /clock: it rejoins its schedule there
-    instead of reporting its plan's visits from the plan's start, which a previous run of it already reported;
-    with a ``history_file``, only a robot that finds the file, which its previous run wrote, rejoins)."""
+    instead of reporting its plan's visits from the plan's start, which a previous run of it already reported)."""
 
     PARAM_DOCS = "robot"
 
@@ -124,20 +122,15 @@ class RobotNode(DescribedNode):
         self.last_vertex: int | None = None
         self.last_depart = 0.0
         self.last_queued: tuple | None = None  # (vertex, arrive, depart) of the last visit queued
-        history_file = str(self.declare_parameter("history_file", "").value) or None
-        # a previous run of this robot made the file (VisitHistory writes it at once): this is a restart
-        restarted = history_file is not None and Path(history_file).exists()
         self.history = VisitHistory(self.robot_id, float(self.declare_parameter("replay_keep", 10_000.0).value),
-                                    path=history_file)
+                                    path=str(self.declare_parameter("history_file", "").value) or None)
         self.resend_due = bool(self.history.loaded)
         if self.resend_due:
             self.get_logger().info(f"robot {self.robot_id}: {len(self.history.loaded)} visits of its previous run "
                                    f"in {self.history.path}, up to t={self.history.loaded[-1].arrive:g}")
         self.replay_pub = self.create_publisher(String, topics.VISITS_REPLAY, stream_qos())
         subscribe_json(self, Status, topics.REPLAY_REQUEST, self.on_replay_request, stream_qos())
-        # with a history file, only a restart rejoins: a first run whose /clock came late (DDS matched it after
-        # time had started; seen in a netns run, "rejoining at t=8.78") reports its plan's visits from the start
-        self.rejoin = bool(self.declare_parameter("rejoin", False).value) and (history_file is None or restarted)
+        self.rejoin = bool(self.declare_parameter("rejoin", False).value)
         self.first_clock = watch_first_clock(self) if self.rejoin else None
         self.base = None
         self.reactive = ReactiveRole(self)
