@@ -13,34 +13,34 @@ from pathlib import Path
 import pytest
 
 
-def children(pid: int) -> set[int]:
-    """Direct children of ``pid`` from /proc."""
-    out = set()
+def _procs(name: str):
+    """(pid, contents of /proc/<pid>/<name>) of every process that can be read."""
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
             try:
-                stat = (d / "stat").read_text()
+                yield int(d.name), (d / name).read_bytes()
             except OSError:
                 continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.add(int(d.name))
-    return out
+
+
+def children(pid: int) -> set[int]:
+    """Direct children of ``pid`` from /proc."""
+    return {q for q, stat in _procs("stat") if int(stat.rsplit(b")", 1)[1].split()[1]) == pid}
 
 
 def supervised_by(pid: int) -> set[int]:
     """Every process whose environment names ``pid`` as its supervisor (the demo's nodes, its children or not:
     a node the demo started as it was killed is re-parented at once)."""
     want = f"PERSMON_SUPERVISOR_PID={pid}".encode()
-    out = set()
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                env = (d / "environ").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if want in env and alive(int(d.name)):
-                out.add(int(d.name))
-    return out
+    return {q for q, env in _procs("environ") if want in env.split(b"\0") and alive(q)}
+
+
+def wait_up(log: Path, p: subprocess.Popen | None = None, timeout: float = 60.0) -> bool:
+    """Until the probe child (CHILD) has written "up" to ``log`` (and, with ``p``, while it runs)."""
+    end = time.monotonic() + timeout
+    while "up" not in log.read_text() and time.monotonic() < end and (p is None or p.poll() is None):
+        time.sleep(0.1)
+    return "up" in log.read_text()
 
 
 def alive(pid: int) -> bool:
@@ -142,10 +142,7 @@ def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode
     log = tmp_path / "child.log"
     sup = subprocess.Popen([sys.executable, "-c", PARENT, CHILD, mode, str(log)], stdout=subprocess.PIPE, text=True)
     child = int(sup.stdout.readline())
-    end = time.monotonic() + 60
-    while "up" not in log.read_text() and time.monotonic() < end:
-        time.sleep(0.1)
-    assert "up" in log.read_text(), log.read_text()
+    assert wait_up(log), log.read_text()
     sup.kill()
     sup.wait(timeout=10)
     left = wait_gone({child}, timeout=30)
@@ -164,10 +161,7 @@ def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path,
     env["PERSMON_SHUTDOWN_GRACE"] = "1"
     with open(log, "w") as out, open(err, "w") as fh:
         p = subprocess.Popen([sys.executable, "-c", CHILD, mode], stdout=out, stderr=fh, env=env)
-    end = time.monotonic() + 60
-    while "up" not in log.read_text() and time.monotonic() < end:
-        time.sleep(0.1)
-    assert "up" in log.read_text(), log.read_text() + err.read_text()
+    assert wait_up(log), log.read_text() + err.read_text()
     time.sleep(0.5)  # spinning
     p.send_signal(signal.SIGINT)
     try:
@@ -240,10 +234,7 @@ def test_a_node_whose_supervisor_was_gone_before_it_started_exits_at_once(tmp_pa
     env["PERSMON_SUPERVISOR_PID"] = "1"  # alive, not our parent
     with open(log, "w") as fh:
         p = subprocess.Popen([sys.executable, "-c", CHILD, "normal"], stdout=fh, stderr=subprocess.STDOUT, env=env)
-    end = time.monotonic() + 60
-    while "up" not in log.read_text() and time.monotonic() < end and p.poll() is None:
-        time.sleep(0.1)
-    assert "up" in log.read_text() and p.poll() is None, log.read_text()
+    assert wait_up(log, p) and p.poll() is None, log.read_text()
     p.send_signal(signal.SIGINT)
     assert p.wait(timeout=30) == 0
 
