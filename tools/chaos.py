@@ -101,6 +101,19 @@ class Listener:
         rclpy.shutdown(context=self.ctx)
 
 
+def extra_explained(extra, kills: list[dict], lag: float, within: float) -> bool:
+    """Each visit (robot, vertex, arrive, depart) in ``extra`` (recorded by the monitor, not heard by the
+    subscriber) was made by a robot killed at most ``within`` sim s after its arrival.  A kill's time is the
+    subscriber's /clock when it struck, which may be one /clock message (``lag`` sim s) behind the robot's own
+    time, so a visit up to ``lag`` after the kill still counts (seen: a visit at 2160.0 from a robot killed
+    at 2159.88)."""
+    kills_of: dict[int, list[float]] = {}
+    for k in kills:
+        if k["node"].startswith("persmon_robot_"):
+            kills_of.setdefault(int(k["node"].rsplit("_", 1)[1]), []).append(k["time"])
+    return all(any(-lag <= t - a <= within for t in kills_of.get(r, [])) for r, _, a, _ in extra)
+
+
 def _log(out: Path, name: str) -> str:
     try:
         return (out / "logs" / f"{name}.log").read_text()
@@ -142,7 +155,7 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     from persmon_msgs_json.auth import write_key
     from persmon_planner.demo_processes import fresh_run, launch, respawn, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
-    from persmon_planner.scenario import default_instance_path, patrol_nodes
+    from persmon_planner.scenario import LOCKSTEP_CLOCK_RATE, default_instance_path, patrol_nodes
     from persmon_planner.visit_log import read_rows
 
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
@@ -193,6 +206,7 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
                 say(f"chaos: {pending} back at t={listener.t:g}")
                 pending = None
             if pending is None and listener.t >= next_kill and listener.t < duration - every[0]:
+                listener.spin(0.01)  # the /clock messages queued since the last slice: the kill's time is current
                 names = [n for n, _ in procs if any(n.startswith("persmon_" + v) for v in victims)]
                 name = rng.choice(sorted(names))
                 p = next(p for n, p in procs if n == name)
@@ -228,11 +242,7 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     # a visit in visits.csv the subscriber did not hear must be one a robot made just before it was killed (its
     # last message reached the monitor, or went into a replay, and not the subscriber: DDS sends to each reader
     # in turn); the latency table is then recomputed from the subscriber's visits and those
-    kills_of = {}
-    for k in kills:
-        if k["node"].startswith("persmon_robot_"):
-            kills_of.setdefault(int(k["node"].rsplit("_", 1)[1]), []).append(k["time"])
-    explained = all(any(0.0 <= t - a <= 2 * every[0] for t in kills_of.get(r, [])) for r, _, a, _ in extra)
+    explained = extra_explained(extra, kills, lag=speed / LOCKSTEP_CLOCK_RATE, within=2 * every[0])
     exp = max_gaps(inst.ids, published + list(extra.elements()))
     got = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
     lat_bad = {v: (got.get(v), e) for v, e in exp.items()

@@ -26,6 +26,18 @@ def test_max_gaps_by_hand():
     assert tool.max_gaps(["a", "b", "c"], visits) == {"a": 2.0, "b": None, "c": None}
 
 
+def test_extra_visits_explained_by_a_kill_just_after_them():
+    tool = load_tool()
+    kills = [{"node": "persmon_robot_1", "time": 2159.88}, {"node": "persmon_monitor", "time": 4000.0}]
+    ok = tool.extra_explained
+    assert ok([(1, "5", 2160.0, 2160.0)], kills, lag=4.0, within=2000.0)  # a /clock message behind the robot
+    assert ok([(1, "5", 1000.0, 1001.0)], kills, lag=4.0, within=2000.0)
+    assert not ok([(1, "5", 2165.0, 2165.0)], kills, lag=4.0, within=2000.0)  # after the kill: not explained
+    assert not ok([(1, "5", 100.0, 100.0)], kills, lag=4.0, within=2000.0)  # long before it
+    assert not ok([(0, "5", 2150.0, 2150.0)], kills, lag=4.0, within=2000.0)  # robot 0 was never killed
+    assert ok([], kills, lag=4.0, within=2000.0)
+
+
 @pytest.mark.heavy(80)
 @pytest.mark.timeout(900)
 def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_path):
