@@ -107,6 +107,29 @@ def pytest_collection_modifyitems(config, items) -> None:
     items.sort(key=cost)
 
 
+# ----------------------------------------------------------------------------- CPU per test (opt-in)
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """With ``PERSMON_TEST_CPU=<file>``, append one line per test: its CPU seconds (this worker and every
+    process it reaped, so a demo's nodes count once ``persmon demo`` has waited for them), its wall seconds,
+    and its id. Wall time under ``-n 4`` on 2 cores says little of what a test costs; CPU does."""
+    target = os.environ.get("PERSMON_TEST_CPU")
+    if not target:
+        yield
+        return
+    import resource
+    import time
+
+    def cpu() -> float:
+        s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
+
+    c0, w0 = cpu(), time.monotonic()
+    yield
+    with open(target, "a") as fh:
+        fh.write(f"{cpu() - c0:.2f}\t{time.monotonic() - w0:.2f}\t{item.nodeid}\n")
+
+
 # ----------------------------------------------------------------------------- ROS domain per test
 DOMAINS = range(101, 231)  # 0-232 are valid on Linux; 0-100 left to hand-run demos and `make demo`
 _next_domain = [os.getpid() % len(DOMAINS)]
