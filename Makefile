@@ -16,20 +16,25 @@ export MPLBACKEND := Agg
 
 .PHONY: demo test lint bench venv clean docs
 
+# --no-compile: pip would byte-compile every module of every package (ortools, scipy, matplotlib, dask, the
+# docs' theme ...), about half of the install's time; Python compiles the modules a run imports, once, on
+# their first import (measured: the two requirement files 57 -> 23 s).  wheel: our own packages build
+# in the venv (--no-build-isolation: no throw-away build environment per package, 9.5 -> 6.6 s).
+PIP_INSTALL := $(BIN)/pip install -q --no-compile
 $(VENV)/.runtime: requirements.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -r requirements.txt
+	$(PIP_INSTALL) --upgrade pip wheel
+	$(PIP_INSTALL) -r requirements.txt
 	touch $@
 
 $(VENV)/.dev: requirements-dev.txt requirements.txt $(VENV)/.runtime
-	$(BIN)/pip install -q -r requirements-dev.txt
+	$(PIP_INSTALL) -r requirements-dev.txt
 	touch $@
 
 # Non-editable install: pip installs data_files (ament markers, package.xml, lib/<pkg>/<exe>)
 # only for a real install.
 $(VENV)/.pkgs: $(VENV)/.runtime $(PKG_FILES)
-	$(BIN)/pip install -q --no-deps --force-reinstall $(PKGS)
+	$(PIP_INSTALL) --no-deps --no-build-isolation --force-reinstall $(PKGS)
 	touch $@
 
 venv: $(VENV)/.pkgs
