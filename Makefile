@@ -34,6 +34,7 @@ $(VENV)/.dev: requirements-dev.txt requirements.txt $(VENV)/.runtime
 # Non-editable install: pip installs data_files (ament markers, package.xml, lib/<pkg>/<exe>)
 # only for a real install.
 $(VENV)/.pkgs: $(VENV)/.runtime $(PKG_FILES)
+	$(BIN)/python -c "import wheel" 2>/dev/null || $(PIP_INSTALL) wheel  # (a venv made before wheel was in .runtime)
 	$(PIP_INSTALL) --no-deps --no-build-isolation --force-reinstall $(PKGS)
 	touch $@
 
