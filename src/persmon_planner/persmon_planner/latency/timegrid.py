@@ -35,11 +35,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
 
 from .walks import TimedWalk
+
+if TYPE_CHECKING:  # scipy.sparse costs every planner process 0.3 s of start-up; only the integer programs need it
+    from scipy import sparse
 
 TOL = 1e-9
 
@@ -143,6 +146,8 @@ class _Rows:
         self.hi.append(hi)
 
     def matrix(self, nvar: int) -> tuple[sparse.csr_matrix, np.ndarray, np.ndarray]:
+        from scipy import sparse
+
         A = sparse.csr_matrix((self.v, (self.r, self.c)), shape=(len(self.lo), nvar))
         return A, np.array(self.lo, dtype=float), np.array(self.hi, dtype=float)
 

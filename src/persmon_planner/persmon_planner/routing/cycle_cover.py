@@ -23,7 +23,6 @@ algorithm the thesis cites [96]; it is simpler, and in practice the segment coun
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components, depth_first_order, minimum_spanning_tree
 
 from .tsp import tour_length, tsp_tour
 
@@ -32,6 +31,8 @@ _EPS = 1e-9
 
 def mst_tour(D: np.ndarray) -> list[int]:
     """Preorder of a minimum spanning tree of the symmetrised ``D``: a tour <= 2 MST (metric)."""
+    from scipy.sparse.csgraph import depth_first_order, minimum_spanning_tree  # (scipy.sparse: 0.3 s to import)
+
     n = len(D)
     if n <= 2:
         return list(range(n))
@@ -89,6 +90,8 @@ def split_tour(D: np.ndarray, tour: list[int], lam: float) -> list[list[int]]:
 
 def cycle_cover(D: np.ndarray, verts: list[int], lam: float) -> list[list[int]]:
     """Cycles (vertex lists, closing edge implicit) of length <= lam covering ``verts``."""
+    from scipy.sparse.csgraph import connected_components
+
     verts = [int(v) for v in verts]
     if not verts:
         return []
