@@ -41,6 +41,39 @@ class Edge:
     length: float
 
 
+SMALL_APSP = 150  # vertices up to which :func:`dijkstra_all` (numpy, no scipy import) gives the metric closure
+
+
+def dijkstra_all(L: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Shortest paths from every source at once (Dijkstra, one settled vertex per source and step, each
+    step a numpy operation over all sources); ``L[i, j]`` the length of edge i -> j, ``inf`` where none (the
+    diagonal too).  Returns distances (``inf`` if unreachable, zero diagonal) and predecessors (-9999 where
+    none), as ``scipy.sparse.csgraph.shortest_path(method="D", return_predecessors=True)`` does.  Each
+    distance is the same floating-point sum, in the same order (the settled vertex's distance plus the
+    edge), so the two agree exactly for non-negative lengths (tests/core/test_apsp.py); on an exact tie
+    between two paths the predecessor may be the other one.  O(n^3) element operations: for small n only."""
+    n = len(L)
+    d = np.full((n, n), np.inf)
+    np.fill_diagonal(d, 0.0)
+    pred = np.full((n, n), -9999, dtype=np.int32)
+    done = np.zeros((n, n), dtype=bool)
+    rows = np.arange(n)
+    for _ in range(n):
+        masked = np.where(done, np.inf, d)
+        u = masked.argmin(axis=1)
+        du = masked[rows, u]
+        live = np.isfinite(du)
+        if not live.any():
+            break
+        r, uu = rows[live], u[live]
+        done[r, uu] = True
+        cand = du[live][:, None] + L[uu]
+        better = (cand < d[r]) & ~done[r]
+        d[r] = np.where(better, cand, d[r])
+        pred[r] = np.where(better, uu[:, None], pred[r])
+    return d, pred
+
+
 @dataclass
 class Instance:
     """A directed (or undirected) weighted graph with latency constraints and event data.
@@ -136,13 +169,15 @@ class Instance:
 
     @cached_property
     def _apsp(self) -> tuple[np.ndarray, np.ndarray]:
-        # imported here: scipy.sparse costs about 0.4 s of start-up, and a node that never asks for the metric
-        # closure (the clock, the world, a robot on a reactive plan) need not pay it
+        L = self.length_matrix.copy()
+        np.fill_diagonal(L, np.inf)
+        if self.n <= SMALL_APSP:
+            return dijkstra_all(L)
+        # imported here: scipy.sparse costs 0.3-0.6 s of every node's start-up (every robot, the monitor, the
+        # planner and the world load an instance), so only a large instance pays it
         from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import shortest_path
 
-        L = self.length_matrix.copy()
-        np.fill_diagonal(L, np.inf)
         finite = np.isfinite(L)
         g = csr_matrix((L[finite], np.nonzero(finite)), shape=L.shape)
         d, pred = shortest_path(g, method="D", directed=True, return_predecessors=True)
