@@ -52,6 +52,25 @@ def test_time_starts_from_start_itself_for_a_subscriber_matched_last(ros):
     assert got[0] == 5.0 and all(b >= a for a, b in zip(got, got[1:])), got[:3]
 
 
+def test_clock_with_a_start_file_is_silent_and_still_until_the_file_exists(ros, tmp_path):
+    """``start_file`` (how ``persmon demo`` starts the clock with the team): no /clock at all, and no start, while
+    the file is missing, however long and with its subscriber matched; once it exists time starts from
+    ``start`` itself and runs."""
+    go = tmp_path / "clock.go"
+    got: list[float] = []
+    ros.driver.create_subscription(Clock, "/clock", lambda m: got.append(m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    node = ros.add(ClockNode(context=ros.context, parameter_overrides=[
+        Parameter("start", value=5.0), Parameter("speed", value=1000.0), Parameter("rate", value=50.0),
+        Parameter("wait_for", value=1), Parameter("start_file", value=str(go))]))
+    assert ros.spin_until(lambda: node.pub.get_subscription_count() >= 1, timeout=20)
+    ros.spin(1.0)  # 50 ticks with the subscriber matched
+    assert not node.started and got == []
+    go.touch()
+    assert ros.spin_until(lambda: node.started, timeout=20)
+    assert ros.spin_until(lambda: got and got[-1] > 5.0, timeout=10)
+    assert got[0] == 5.0 and all(b >= a for a, b in zip(got, got[1:])), got[:3]
+
+
 def test_lockstep_clock_never_runs_a_window_past_the_slowest_reporter_and_sends_still_time_rarely(ros):
     """pace lockstep at full speed (speed 0): every /clock value is at most ``window`` past the progress
     reported before it; while the reporter stands still, time stands still and is re-sent only at the

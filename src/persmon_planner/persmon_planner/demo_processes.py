@@ -57,12 +57,14 @@ def wait_ready(out: Path, specs, timeout: float) -> bool:
     """Wait until every robot, the monitor, the world and the estimator have logged that they hold the first
     plan, the readers of visits (monitor, world, estimator, recorder) that they have matched every
     robot's visit publisher (a visit sent before that is lost to them), and a robot driving a base
-    that its base is ready (placed, its goal_pose reader matched: a goal sent before is lost)."""
+    that its base is ready (placed, its goal_pose reader matched: a goal sent before is lost); and a clock
+    started with them (``start_file``) that it is up, holding time."""
     keys = {"robot": ("plan 0 from",), "monitor": ("monitor: plan 0", "monitor: hears "),
-            "recorder": ("recording ", "recorder: hears "), "world": ("world: plan 0", "world: hears "),
-            "estimator": ("estimator: plan 0", "estimator: hears ")}
+            "clock": ("clock: holding",), "recorder": ("recording ", "recorder: hears "),
+            "world": ("world: plan 0", "world: hears "), "estimator": ("estimator: plan 0", "estimator: hears ")}
     need = {s.name: keys[s.executable] + (("base ready on",) if s.parameters.get("motion") == "base" else ())
-            for s in specs if s.executable in keys}
+            for s in specs if s.executable in keys
+            and (s.executable != "clock" or s.parameters.get("start_file"))}  # a clock started with the team
     for s in specs:  # a fleet process: each of its robots, by the id in its lines
         for m in s.members:
             k = m.parameters["robot_id"]
@@ -223,13 +225,19 @@ def default_timeout(duration: float, speed: float) -> float:
 def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
                procs: list[tuple[str, subprocess.Popen]]) -> int:
     """Start the nodes into ``procs`` (the caller stops them) and wait for the clock's end."""
-    # every node but the clock first; the clock starts once they all hold the plan, so no robot
-    # misses the start of simulated time however slowly its process comes up
-    procs += launch([s for s in specs if s.executable != "clock"], out)
+    # the clock first, holding time (and silent) until the go file exists, which is made once every other
+    # node holds the plan: no robot misses the start of simulated time however slowly its process comes
+    # up, and the clock discovers the team while it comes up (started after it, its discovery took 2-3
+    # wall s of every demo, the whole team waiting)
+    go = out / "logs" / "clock.go"
+    go.unlink(missing_ok=True)
+    clock_spec = next(s for s in specs if s.executable == "clock")
+    clock_spec.parameters["start_file"] = str(go.resolve())
+    procs += launch([clock_spec] + [s for s in specs if s.executable != "clock"], out)
     if not wait_ready(out, specs, timeout=min(180.0, args.timeout)):
         print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
         return 1
-    procs += launch([s for s in specs if s.executable == "clock"], out)
+    go.touch()
     clock = next(p for name, p in procs if name == "persmon_clock")
     victim = None
     if args.lose_robot is not None:

@@ -9,6 +9,7 @@ making the nodes fall behind.  ``speed:=0`` (lockstep only) is "as fast as possi
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -53,7 +54,9 @@ class ClockNode(DescribedNode):
     however slowly DDS discovery goes), ``pace`` (``free`` or ``lockstep``), ``window`` (sim s,
     lockstep), ``participants`` (progress reporters to hear before time starts; at ``stop_at`` the
     clock also waits, up to ``drain_timeout`` wall s, until every live reporter has reached it),
-    ``lease`` and ``stall_timeout`` (wall s).
+    ``lease`` and ``stall_timeout`` (wall s), ``start_file`` (a path: before anything else, time stands still
+    and no /clock is sent until that file exists; ``persmon demo`` starts the clock with the other nodes, so
+    its discovery of them overlaps their start-up, and creates the file once they all hold the plan).
 
     ``use_sim_time:=true`` (which every other persmon node takes) is ignored with a one-line warning:
     the clock is the source of simulated time, and on /clock it would wait for itself forever.
@@ -79,6 +82,7 @@ class ClockNode(DescribedNode):
         self.lease = float(self.declare_parameter("lease", DEFAULT_LEASE).value)
         self.stall_timeout = float(self.declare_parameter("stall_timeout", 10.0).value)
         self.drain_timeout = float(self.declare_parameter("drain_timeout", 30.0).value)
+        self.start_file = str(self.declare_parameter("start_file", "").value)
         if self.pace not in ("free", "lockstep"):
             raise ValueError(f"pace must be 'free' or 'lockstep', got {self.pace!r}")
         if self.rate <= 0 or self.speed < 0 or (self.speed == 0 and self.pace == "free"):
@@ -106,6 +110,8 @@ class ClockNode(DescribedNode):
             self.discovery = self.create_timer(0.5, self.discover, clock=steady)
         self.get_logger().info(f"clock: {self.pace}, {self.speed or 'max'}x at {self.rate} Hz, "
                                f"stop_at={self.stop_at or 'never'}")
+        if self.start_file:
+            self.get_logger().info(f"clock: holding time at {self.start:g} until {self.start_file} exists")
 
     # ------------------------------------------------------------------ progress reporters
     def discover(self) -> None:
@@ -142,6 +148,8 @@ class ClockNode(DescribedNode):
 
     def tick(self) -> None:
         if not self.started:
+            if self.start_file and not os.path.exists(self.start_file):
+                return  # started before the team holds its plan (persmon demo), silent until told
             if self.wait_for and self.pub.get_subscription_count() < self.wait_for:
                 self.t0 = self.last_wall = time.monotonic()  # hold time at `start`
                 self.publish(self.t)

@@ -70,6 +70,7 @@ PARAMETERS: dict[str, str] = {
     "window": "lockstep: sim s the clock may run ahead of the slowest live reporter",
     "participants": "lockstep: reporters to hear before time starts",
     "wait_for": "/clock subscriptions to wait for before time starts",
+    "start_file": "time stands still, with no /clock sent, until this file exists ('' = no such wait)",
     "drain_timeout": "wall s to wait at stop_at for every live reporter to get there",
     # world
     "event_seed": "seed of the random events",
