@@ -10,6 +10,8 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,7 @@ from persmon_planner.scenario import NodeSpec, fleets, patrol_nodes, robots_per_
 from persmon_robot.fleet_node import parse_members
 
 EXE = Path(sys.executable).parent / "persmon"
+UNLOADED_AFTER = 5.0  # wall s after the clock's start that the loaded start-up test keeps the busy loops
 
 
 def _demo(out: Path, *extra: str, timeout: float = 300) -> tuple[str, dict, list[tuple]]:
@@ -110,12 +113,46 @@ def test_twelve_robots_start_on_a_loaded_machine_without_a_loss(tmp_path):
     patrol exact.  Before, a starved start-up let leases expire at t = 0 and robots were declared lost."""
     busy = [subprocess.Popen(["sh", "-c", "while :; do :; done"], start_new_session=True)
             for _ in range(os.cpu_count() or 1)]
+
+    lock = threading.Lock()
+
+    def unload() -> None:
+        with lock:
+            for b in busy:
+                if b.poll() is None:
+                    try:
+                        os.killpg(b.pid, signal.SIGKILL)
+                    except ProcessLookupError:
+                        pass
+                    b.wait()
+
+    # the load lasts through the start-up (processes, discovery, the plan, the clock's start) and
+    # UNLOADED_AFTER wall s after the clock starts, not through the drain, the stop and the plot too (the
+    # loops cost the suite both cores for the whole ~30 s test)
+    clock_log = tmp_path / "loaded" / "logs" / "persmon_clock.log"
+    started: list[float] = []
+
+    def watch() -> None:
+        end = time.monotonic() + 400
+        while time.monotonic() < end and any(b.poll() is None for b in busy):
+            try:
+                if not started and "subscribers, starting" in clock_log.read_text():
+                    started.append(time.monotonic())
+            except OSError:
+                pass
+            if started and time.monotonic() - started[0] >= UNLOADED_AFTER:
+                unload()
+                return
+            time.sleep(0.2)
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
     try:
         stdout, s, rows = _demo(tmp_path / "loaded", "--robots", "12", "--duration", "300", timeout=420)
     finally:
-        for b in busy:
-            os.killpg(b.pid, signal.SIGKILL)
-            b.wait()
+        unload()
+        watcher.join(timeout=5)
+    assert started, "the clock never logged its start"
     cores = os.cpu_count() or 1
     if cores < 12:
         assert "fleets)" in stdout
