@@ -16,19 +16,24 @@ export MPLBACKEND := Agg
 
 .PHONY: demo test lint bench venv clean docs
 
-# --no-compile: pip would byte-compile every module of every package (ortools, scipy, matplotlib, dask, the
-# docs' theme ...), about half of the install's time; Python compiles the modules a run imports, once, on
-# their first import (measured: the two requirement files 57 -> 23 s).  wheel: our own packages build
-# in the venv (--no-build-isolation: no throw-away build environment per package, 9.5 -> 6.6 s).
+# pip byte-compiles every module it installs one file after another (about 34 of the 57 wall s the two
+# requirement files take here); compileall does it on every core (15 s).  The modules must be compiled at
+# install: where PYTHONDONTWRITEBYTECODE is set (as on this machine) a module left uncompiled is compiled
+# again by every process that imports it.  (A failed file, e.g. a package's Python-2 example, stays as it is.)
+# wheel: our own packages build in the venv (--no-build-isolation: no throw-away build environment per
+# package, 9.5 -> 6.6 s).
 PIP_INSTALL := $(BIN)/pip install -q --no-compile
+COMPILE := $(BIN)/python -m compileall -q -j 0
 $(VENV)/.runtime: requirements.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(PIP_INSTALL) --upgrade pip wheel
 	$(PIP_INSTALL) -r requirements.txt
+	$(COMPILE) $(VENV)/lib > /dev/null || true
 	touch $@
 
 $(VENV)/.dev: requirements-dev.txt requirements.txt $(VENV)/.runtime
 	$(PIP_INSTALL) -r requirements-dev.txt
+	$(COMPILE) $(VENV)/lib > /dev/null || true
 	touch $@
 
 # Non-editable install: pip installs data_files (ament markers, package.xml, lib/<pkg>/<exe>)
@@ -36,6 +41,7 @@ $(VENV)/.dev: requirements-dev.txt requirements.txt $(VENV)/.runtime
 $(VENV)/.pkgs: $(VENV)/.runtime $(PKG_FILES)
 	$(BIN)/python -c "import wheel" 2>/dev/null || $(PIP_INSTALL) wheel  # (a venv made before wheel was in .runtime)
 	$(PIP_INSTALL) --no-deps --no-build-isolation --force-reinstall $(PKGS)
+	$(COMPILE) $(VENV)/lib/python3*/site-packages/persmon_* > /dev/null || true
 	touch $@
 
 venv: $(VENV)/.pkgs
