@@ -181,7 +181,13 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     code = 0
     t0 = time.monotonic()
     try:
-        procs += launch([s for s in specs if s.executable != "clock"], out)
+        # the clock with the team, still until the go file (as persmon demo starts it: demo_processes._supervise)
+        go = out / "logs" / "clock.go"
+        go.unlink(missing_ok=True)
+        clock_spec = next(s for s in specs if s.executable == "clock")
+        clock_spec.parameters["start_file"] = str(go.resolve())
+        procs += launch([clock_spec] + [s for s in specs if s.executable != "clock"], out)
+        clock = procs[0][1]
         ok = False
         while time.monotonic() - t0 < 180:
             listener.spin(0.2)
@@ -191,8 +197,7 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
         if not ok:
             raise RuntimeError(f"chaos: nodes did not come up (see {out / 'logs'})")
         listener.spin(1.0)
-        procs += launch([s for s in specs if s.executable == "clock"], out)
-        clock = procs[-1][1]
+        go.touch()
         next_kill = rng.uniform(*every)
         pending: str | None = None
         while clock.poll() is None:
