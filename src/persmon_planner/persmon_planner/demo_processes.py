@@ -331,7 +331,7 @@ def fresh_run(out: Path, extra: tuple[str, ...] = ()) -> None:
 
 
 def run_processes(args: argparse.Namespace, specs, out: Path, robots: int) -> tuple[int, dict | None]:
-    """Start the nodes (the clock last, once the others hold the plan), run until the clock's
+    """Start the nodes (the clock still until the others hold the plan), run until the clock's
     ``stop_at``, optionally kill a robot on the way, stop everything.  Returns the exit code and
     the monitor's summary (None, with a message, if it wrote none)."""
     out.mkdir(parents=True, exist_ok=True)

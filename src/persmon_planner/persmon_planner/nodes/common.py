@@ -186,7 +186,7 @@ LATCHED_READER_DEPTH = 100
 class VisitPublishers:
     """Logs ``<who>: hears N visit publishers`` once every robot's visit publisher is matched.
 
-    ``persmon demo`` starts the clock only after every reader of ``/persmon/visits`` has logged
+    ``persmon demo`` starts simulated time only after every reader of ``/persmon/visits`` has logged
     it, because a visit published before DDS matched a reader is lost to that reader.
     """
 

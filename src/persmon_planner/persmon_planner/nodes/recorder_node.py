@@ -102,7 +102,7 @@ class RecorderNode(DescribedNode):
 
     def discover(self) -> None:
         """Subscribe to every matching topic not yet recorded; log once every robot's visit
-        publisher is known (the demo starts the clock after that: a visit sent before is lost)."""
+        publisher is known (the demo starts simulated time after that: a visit sent before is lost)."""
         self.visit_publishers.check(self.robots)
         for name, types in self.get_topic_names_and_types():
             if name in self.conns or not self.pattern.match(name) or not types:
