@@ -77,8 +77,10 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
         json.loads(m.data).get("plan_id")), latched_qos())
     out = tmp_path / "demo"
     exe = Path(sys.executable).parent / "persmon"
+    # --visit-readers 1: the robots' first visits wait for this node's subscription too (time may start as soon
+    # as the team holds the plan, before DDS matched a reader outside the team: seen, its first 7 visits missed)
     cmd = [str(exe), "demo", "--duration", "1500", "--speed", "100", "--pace", "lockstep", "--out", str(out),
-           "--timeout", "250"] + ([] if auth else ["--no-auth"])
+           "--timeout", "250", "--visit-readers", "1"] + ([] if auth else ["--no-auth"])
     demo = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
     sent = 0
     try:
@@ -137,7 +139,13 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
     assert key.is_file() and stat.S_IMODE(key.stat().st_mode) == 0o600
     assert "team key" in (out / "logs" / "persmon_monitor.log").read_text()
     assert not forged_in and not events and len(summary["plans"]) == 1 and plans == [0], (events, summary["plans"])
-    assert sorted(rows) == sorted(genuine_rows(seen)), "visits.csv differs from what the robots published"
+    heard = genuine_rows(seen)
+    only_csv, only_heard = sorted(set(rows) - set(heard)), sorted(set(heard) - set(rows))
+    end = max(r[2] for r in rows)
+    assert sorted(rows) == sorted(heard), (
+        f"visits.csv differs from what the robots published: {len(only_csv)} visits only in visits.csv "
+        f"{only_csv[:6]}, {len(only_heard)} only heard {only_heard[:6]} (last arrival {end:g}; "
+        f"{len(rows)} rows, {len(heard)} heard)")
     pred = evaluate_walk_plan(inst, Plan.from_json(summary["plan"]))
     obs = {str(v["vertex"]): v["maximum"] for v in summary["latency"]["vertices"]}
     for vid, lat in pred["latency"].items():

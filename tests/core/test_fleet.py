@@ -166,3 +166,24 @@ def test_twelve_robots_start_on_a_loaded_machine_without_a_loss(tmp_path):
     assert "max |observed - predicted| = " in stdout
     worst = float(stdout.split("max |observed - predicted| = ")[1].split(";")[0])
     assert worst < 1e-6, stdout[-2000:]
+
+
+def test_visit_readers_outside_the_team_are_waited_for():
+    """``persmon demo --visit-readers N``: every robot's first visits wait for N more readers of /persmon/visits
+    than the team's own (monitor and world here), so a reader outside the team hears every visit."""
+    import argparse
+
+    from persmon_planner.demo import add_demo_args, pace_args
+
+    def readers(specs):
+        return {s.parameters["visit_readers"] for s in specs if s.executable == "robot"}
+
+    assert readers(patrol_nodes(robots=3, instance="x.json", viz=False)) == {2}
+    assert readers(patrol_nodes(robots=3, instance="x.json", viz=False, extra_visit_readers=2)) == {4}
+    ap = argparse.ArgumentParser()
+    add_demo_args(ap)
+    parse = ap.parse_args
+    assert pace_args(parse(["--visit-readers", "1"]))["extra_visit_readers"] == 1
+    assert pace_args(parse([]))["extra_visit_readers"] == 0
+    with pytest.raises(SystemExit, match="--visit-readers"):
+        pace_args(parse(["--visit-readers", "-1"]))

@@ -76,6 +76,9 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viz", action=argparse.BooleanOptionalAction, default=None,
                    help="start the viz node (/persmon/markers for RViz or Foxglove; default: with --record only, "
                         "as it is one more process on the machine)")
+    p.add_argument("--visit-readers", type=int, default=0, metavar="N",
+                   help="readers of /persmon/visits outside the team (your own logger, a test's subscriber) that "
+                        "each robot waits for before its first visit, so they hear every visit (default 0)")
     p.add_argument("--record", action="store_true",
                    help="also record every persmon topic, /clock, the markers and poses as a rosbag2 bag "
                         "(MCAP) in <out>/bag (see persmon evaluate-bag, persmon export)")
@@ -179,11 +182,14 @@ def in_fleets(args: argparse.Namespace, specs, robots: int):
 
 
 def pace_args(args: argparse.Namespace) -> dict:
-    """The clock's pace and window for ``patrol_nodes`` (``--speed max`` needs lockstep)."""
+    """The clock's pace and window for ``patrol_nodes`` (``--speed max`` needs lockstep), and the readers of
+    visits outside the team (``--visit-readers``) the robots wait for before simulated time's first visits."""
     pace = args.pace or ("lockstep" if args.speed == 0 else "free")
     if args.speed == 0 and pace != "lockstep":
         raise SystemExit("persmon demo: --speed max needs --pace lockstep")
-    return {"pace": pace, "window": float(args.window)}
+    if getattr(args, "visit_readers", 0) < 0:
+        raise SystemExit(f"persmon demo: --visit-readers: expected 0 or more, got {args.visit_readers}")
+    return {"pace": pace, "window": float(args.window), "extra_visit_readers": int(getattr(args, "visit_readers", 0))}
 
 
 def read_visits(path: Path, inst) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

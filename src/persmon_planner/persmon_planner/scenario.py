@@ -80,6 +80,7 @@ def patrol_nodes(
     report_period: float = 10.0,
     planner_robots: int | None = None,
     robot_params: dict[int, dict[str, Any]] | None = None,
+    extra_visit_readers: int = 0,
     distributed: bool = False,
     chain_search: bool = False,
     event_rate: float = 1.0,
@@ -110,6 +111,8 @@ def patrol_nodes(
     With ``viz`` the markers node, with ``record`` (a bag directory) the rosbag2 recorder.
     ``team_key_file``: every node but the recorder signs and verifies its messages with this key (the clock
     verifies the progress it paces by).
+    ``extra_visit_readers``: readers of /persmon/visits outside the team (a logger, a test's subscriber) the
+    robots' first visits wait for too.
     ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message;
     ``robot_tick``: wall s between an ideal-motion walk robot's steps (each step of 22 processes costs the
     machine a wake-up; its visits are exact whatever the step)."""
@@ -170,7 +173,8 @@ def patrol_nodes(
                 params.update(step_on_clock=True, tick=max(float(robot_tick), LOCKSTEP_TICK))
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
         # (the robots' sensor), estimator, viz, recorder
-        params["visit_readers"] = 2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))
+        params["visit_readers"] = (2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))
+                                   + int(extra_visit_readers))
         if kind == "reactive" and algorithm == "hpcc":  # global knowledge: the other robots read the visits too
             params["visit_readers"] += robots - 1
         if output_dir:  # its kept visits survive its death: a respawned robot sends them again (replay.py)
