@@ -70,17 +70,21 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
     executor.add_node(node)
     pubs = {t: node.create_publisher(String, t, latched_qos() if t == topics.PLAN else stream_qos()) for t in docs}
     seen: list[str] = []  # the team's visits as published (this node's subscription also hears its own spray)
-    node.create_subscription(String, topics.VISITS, lambda m: None if m.data in sprayed else seen.append(m.data),
-                             stream_qos())
+    visits_sub = node.create_subscription(String, topics.VISITS,
+                                          lambda m: None if m.data in sprayed else seen.append(m.data), stream_qos())
     plans: list[int] = []
     node.create_subscription(String, topics.PLAN, lambda m: None if m.data in sprayed else plans.append(
         json.loads(m.data).get("plan_id")), latched_qos())
     out = tmp_path / "demo"
     exe = Path(sys.executable).parent / "persmon"
-    # --visit-readers 1: the robots' first visits wait for this node's subscription too (time may start as soon
-    # as the team holds the plan, before DDS matched a reader outside the team: seen, its first 7 visits missed)
+    # This node hears every visit only if both ends have matched before the first: --visit-readers 1 (each
+    # robot's writer waits for this reader) and --start-after (time starts once this reader has matched both
+    # robots' writers). Without either, time starting as soon as the team held the plan, robot 1's first 7
+    # visits were missed; with the writer's wait alone the test still failed once in 9 runs (before the
+    # message below named the visits; a VOLATILE reader that matches a writer late misses its earlier samples)
+    go = tmp_path / "listening"
     cmd = [str(exe), "demo", "--duration", "1500", "--speed", "100", "--pace", "lockstep", "--out", str(out),
-           "--timeout", "250", "--visit-readers", "1"] + ([] if auth else ["--no-auth"])
+           "--timeout", "250", "--visit-readers", "1", "--start-after", str(go)] + ([] if auth else ["--no-auth"])
     demo = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
     sent = 0
     try:
@@ -96,8 +100,11 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
                 executor.spin_once(timeout_sec=0.005)
 
         t_end = time.monotonic() + 250
-        while demo.poll() is None and time.monotonic() < t_end and not team_up():
+        # the two robots' visit writers and this node's own (the spray)
+        while demo.poll() is None and time.monotonic() < t_end and not (
+                team_up() and visits_sub.get_publisher_count() >= 3):
             spin(0.1)
+        go.touch()
         k = 0
         while demo.poll() is None and time.monotonic() < t_end and (auth or max(plans, default=0) < 1):
             for t, ds in docs.items():

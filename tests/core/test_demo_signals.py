@@ -155,10 +155,12 @@ def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode
 @pytest.mark.parametrize("mode", ["normal", "hang"])
 def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path, mode):
     """SIGINT to a node run by hand (no supervisor): it ends at once (code 0); one whose shutdown hangs is
-    ended ``$PERSMON_SHUTDOWN_GRACE`` (1) s after it with code 1, and stderr shows where it hung."""
+    ended ``$PERSMON_SHUTDOWN_GRACE`` (3) s after it with code 1, and stderr shows where it hung.  (The grace
+    was 1 s for both: in a suite run at load ~14 the normal node, slow to get from the context's shutdown to
+    its on_shutdown, was ended by the watch before it printed; the normal node now has 20 s.)"""
     log, err = tmp_path / "child.log", tmp_path / "child.err"
     env = {k: v for k, v in os.environ.items() if k != "PERSMON_SUPERVISOR_PID"}
-    env["PERSMON_SHUTDOWN_GRACE"] = "1"
+    env["PERSMON_SHUTDOWN_GRACE"] = "3" if mode == "hang" else "20"
     with open(log, "w") as out, open(err, "w") as fh:
         p = subprocess.Popen([sys.executable, "-c", CHILD, mode], stdout=out, stderr=fh, env=env)
     assert wait_up(log), log.read_text() + err.read_text()
@@ -169,14 +171,14 @@ def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path,
     except subprocess.TimeoutExpired:
         p.kill()
         raise
-    assert "on_shutdown" in log.read_text()
+    assert "on_shutdown" in log.read_text(), (code, log.read_text(), err.read_text())
     if mode == "normal":
         assert code == 0, err.read_text()
         assert "did not end" not in err.read_text()
     else:
         assert code == 1, err.read_text()
         text = err.read_text()
-        assert "did not end within 1 s of its shutdown" in text and "in on_shutdown" in text, text
+        assert "did not end within 3 s of its shutdown" in text and "in on_shutdown" in text, text
 
 
 def test_spin_node_that_has_returned_does_not_end_its_process_later(tmp_path):

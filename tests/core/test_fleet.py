@@ -187,3 +187,15 @@ def test_visit_readers_outside_the_team_are_waited_for():
     assert pace_args(parse([]))["extra_visit_readers"] == 0
     with pytest.raises(SystemExit, match="--visit-readers"):
         pace_args(parse(["--visit-readers", "-1"]))
+
+
+def test_start_after_waits_for_its_file(tmp_path):
+    """``persmon demo --start-after FILE``: simulated time starts once FILE exists (demo_processes.wait_file)."""
+    from persmon_planner.demo_processes import wait_file
+
+    f = tmp_path / "ready"
+    assert wait_file("", timeout=0.0)  # no such option: at once
+    t0 = time.monotonic()
+    assert not wait_file(str(f), timeout=0.3) and time.monotonic() - t0 >= 0.3
+    threading.Timer(0.3, f.touch).start()
+    assert wait_file(str(f), timeout=10.0) and f.exists()

@@ -79,6 +79,10 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--visit-readers", type=int, default=0, metavar="N",
                    help="readers of /persmon/visits outside the team (your own logger, a test's subscriber) that "
                         "each robot waits for before its first visit, so they hear every visit (default 0)")
+    p.add_argument("--start-after", default="", metavar="FILE",
+                   help="simulated time starts only once FILE exists too: a program outside the team creates it "
+                        "when its readers have matched the team's writers (a DDS reader matched late misses what "
+                        "was sent before; with --visit-readers)")
     p.add_argument("--record", action="store_true",
                    help="also record every persmon topic, /clock, the markers and poses as a rosbag2 bag "
                         "(MCAP) in <out>/bag (see persmon evaluate-bag, persmon export)")

@@ -83,6 +83,17 @@ def wait_ready(out: Path, specs, timeout: float) -> bool:
     return False
 
 
+def wait_file(path: str, timeout: float) -> bool:
+    """Until ``path`` exists (``--start-after``; True at once for ''), at most ``timeout`` wall s."""
+    end = time.monotonic() + timeout
+    while path and not os.path.exists(path):
+        if time.monotonic() > end:
+            return False
+        _check_signalled()
+        time.sleep(0.05)
+    return True
+
+
 def _own_group(parent: int | None = None) -> None:
     """In the child before exec: a session (and process group) of its own, so the caller's terminal
     signals and its timeout reach the demo, which stops the nodes itself; and (Linux) SIGTERM when
@@ -236,6 +247,9 @@ def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
     procs += launch([clock_spec] + [s for s in specs if s.executable != "clock"], out)
     if not wait_ready(out, specs, timeout=min(180.0, args.timeout)):
         print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
+        return 1
+    if not wait_file(getattr(args, "start_after", ""), timeout=min(180.0, args.timeout)):
+        print(f"persmon demo: --start-after: {args.start_after} did not appear", file=sys.stderr)
         return 1
     go.touch()
     clock = next(p for name, p in procs if name == "persmon_clock")
