@@ -128,7 +128,8 @@ sys.exit(spin_node(factory, on_shutdown=on_shutdown))
 
 PARENT = """
 import os, subprocess, sys, time
-env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(os.getpid()), PERSMON_SUPERVISOR_GRACE="2")
+env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(os.getpid()),
+           PERSMON_SUPERVISOR_GRACE="3" if sys.argv[2] == "hang" else "20")
 p = subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]], env=env, stdout=open(sys.argv[3], "w"))
 print(p.pid, flush=True)
 time.sleep(600)
@@ -138,7 +139,8 @@ time.sleep(600)
 @pytest.mark.parametrize("mode", ["normal", "hang"])
 def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode):
     """No PR_SET_PDEATHSIG here (the case of the CI run that left a node behind): the node notices that its
-    supervisor is gone and shuts down; one whose shutdown hangs is ended ``grace`` (2) s later, code 143."""
+    supervisor is gone and shuts down; one whose shutdown hangs is ended ``grace`` (3) s later, code 143.
+    (A normal node gets 20 s: a 1-2 s grace ended loaded nodes before their on_shutdown, see below.)"""
     log = tmp_path / "child.log"
     sup = subprocess.Popen([sys.executable, "-c", PARENT, CHILD, mode, str(log)], stdout=subprocess.PIPE, text=True)
     child = int(sup.stdout.readline())
@@ -193,10 +195,10 @@ def test_spin_node_that_has_returned_does_not_end_its_process_later(tmp_path):
             "    threading.Timer(0.5, rclpy.try_shutdown).start()\n"
             "    return node\n"
             "print('spin_node', spin_node(factory), flush=True)\n"
-            "time.sleep(2.0)\n"
+            "time.sleep(4.0)\n"
             "print('still here', flush=True)\n")
     env = {k: v for k, v in os.environ.items() if k != "PERSMON_SUPERVISOR_PID"}
-    env["PERSMON_SHUTDOWN_GRACE"] = "0.3"
+    env["PERSMON_SHUTDOWN_GRACE"] = "1.5"  # (0.3 s: a loaded machine may take that long to get to spin_node's end)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0 and "spin_node 0" in r.stdout and "still here" in r.stdout, r.stdout + r.stderr
     assert "did not end" not in r.stderr
@@ -229,7 +231,9 @@ def test_a_node_whose_supervisor_was_gone_before_it_started_exits_at_once(tmp_pa
     clock of a SIGKILLed demo drove the next test's nodes); naming a live process that is not the parent (a
     node run by hand from a demo's environment) changes nothing, the control."""
     log = tmp_path / "child.log"
-    env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(_dead_pid()), PERSMON_SHUTDOWN_GRACE="1")
+    # the control's normal shutdown must not meet the watch's deadline on a loaded machine (a 1 s grace ended it
+    # with code 1 in a CI run)
+    env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(_dead_pid()), PERSMON_SHUTDOWN_GRACE="20")
     r = subprocess.run([sys.executable, "-c", CHILD, "normal"], capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 143 and "up" not in r.stdout, r.stdout + r.stderr
     assert "was gone before this node started" in r.stderr
@@ -238,7 +242,7 @@ def test_a_node_whose_supervisor_was_gone_before_it_started_exits_at_once(tmp_pa
         p = subprocess.Popen([sys.executable, "-c", CHILD, "normal"], stdout=fh, stderr=subprocess.STDOUT, env=env)
     assert wait_up(log, p) and p.poll() is None, log.read_text()
     p.send_signal(signal.SIGINT)
-    assert p.wait(timeout=30) == 0
+    assert p.wait(timeout=30) == 0, log.read_text()
 
 
 def test_stop_order_monitor_first_recorder_last(tmp_path):
