@@ -153,7 +153,7 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     neither happened and both waits ran out; the run is judged by the comparison of the visits themselves
     below, once every node has stopped and written its files."""
     from persmon_msgs_json.auth import write_key
-    from persmon_planner.demo_processes import fresh_run, launch, respawn, stop, wait_caught_up, wait_ready
+    from persmon_planner.demo_processes import fresh_run, launch_held, respawn, stop, wait_caught_up, wait_ready
     from persmon_planner.instance import load_instance
     from persmon_planner.scenario import LOCKSTEP_CLOCK_RATE, default_instance_path, patrol_nodes
     from persmon_planner.visit_log import read_rows
@@ -181,13 +181,8 @@ def run_chaos(out: Path, duration: float = 20_000.0, robots: int = 4, speed: flo
     code = 0
     t0 = time.monotonic()
     try:
-        # the clock with the team, still until the go file (as persmon demo starts it: demo_processes._supervise)
-        go = out / "logs" / "clock.go"
-        go.unlink(missing_ok=True)
-        clock_spec = next(s for s in specs if s.executable == "clock")
-        clock_spec.parameters["start_file"] = str(go.resolve())
-        procs += launch([clock_spec] + [s for s in specs if s.executable != "clock"], out)
-        clock = procs[0][1]
+        go = launch_held(specs, out, procs)  # as persmon demo: the clock still until the go file
+        clock = next(p for n, p in procs if n == "persmon_clock")
         ok = False
         while time.monotonic() - t0 < 180:
             listener.spin(0.2)

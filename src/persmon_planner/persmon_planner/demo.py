@@ -191,9 +191,10 @@ def pace_args(args: argparse.Namespace) -> dict:
     pace = args.pace or ("lockstep" if args.speed == 0 else "free")
     if args.speed == 0 and pace != "lockstep":
         raise SystemExit("persmon demo: --speed max needs --pace lockstep")
-    if getattr(args, "visit_readers", 0) < 0:
-        raise SystemExit(f"persmon demo: --visit-readers: expected 0 or more, got {args.visit_readers}")
-    return {"pace": pace, "window": float(args.window), "extra_visit_readers": int(getattr(args, "visit_readers", 0))}
+    readers = int(getattr(args, "visit_readers", 0))
+    if readers < 0:
+        raise SystemExit(f"persmon demo: --visit-readers: expected 0 or more, got {readers}")
+    return {"pace": pace, "window": float(args.window), "extra_visit_readers": readers}
 
 
 def read_visits(path: Path, inst) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

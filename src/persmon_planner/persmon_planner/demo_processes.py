@@ -113,6 +113,19 @@ def _own_group(parent: int | None = None) -> None:
         os._exit(143)
 
 
+def launch_held(specs, out: Path, procs: list[tuple[str, subprocess.Popen]]) -> Path:
+    """Start every node into ``procs``, the clock first, holding time (and silent) until the returned go
+    file exists; the caller creates it once every other node holds the plan.  No robot misses the start of
+    simulated time however slowly its process comes up, and the clock discovers the team while it comes up
+    (started after it, its discovery took 2-3 wall s of every demo, the whole team waiting)."""
+    go = out / "logs" / "clock.go"
+    go.unlink(missing_ok=True)
+    clock = next(s for s in specs if s.executable == "clock")
+    clock.parameters["start_file"] = str(go.resolve())
+    procs += launch([clock] + [s for s in specs if s is not clock], out)
+    return go
+
+
 def launch(specs, out: Path, append: bool = False) -> list[tuple[str, subprocess.Popen]]:
     """Start each node as a process (its console script) in its own process group, logs in
     ``out/logs`` (``append``: after what an earlier run of the node logged, for a respawn).  If one fails
@@ -236,15 +249,7 @@ def default_timeout(duration: float, speed: float) -> float:
 def _supervise(args: argparse.Namespace, specs, out: Path, robots: int,
                procs: list[tuple[str, subprocess.Popen]]) -> int:
     """Start the nodes into ``procs`` (the caller stops them) and wait for the clock's end."""
-    # the clock first, holding time (and silent) until the go file exists, which is made once every other
-    # node holds the plan: no robot misses the start of simulated time however slowly its process comes
-    # up, and the clock discovers the team while it comes up (started after it, its discovery took 2-3
-    # wall s of every demo, the whole team waiting)
-    go = out / "logs" / "clock.go"
-    go.unlink(missing_ok=True)
-    clock_spec = next(s for s in specs if s.executable == "clock")
-    clock_spec.parameters["start_file"] = str(go.resolve())
-    procs += launch([clock_spec] + [s for s in specs if s.executable != "clock"], out)
+    go = launch_held(specs, out, procs)
     if not wait_ready(out, specs, timeout=min(180.0, args.timeout)):
         print(f"persmon demo: nodes did not come up (see {out / 'logs'})", file=sys.stderr)
         return 1
