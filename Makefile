@@ -16,32 +16,35 @@ export MPLBACKEND := Agg
 
 .PHONY: demo test lint bench venv clean docs
 
-# pip byte-compiles every module it installs one file after another (about 34 of the 57 wall s the two
-# requirement files take here); compileall does it on every core (15 s).  The modules must be compiled at
-# install: where PYTHONDONTWRITEBYTECODE is set (as on this machine) a module left uncompiled is compiled
-# again by every process that imports it.  (A failed file, e.g. a package's Python-2 example, stays as it is.)
-# wheel: our own packages build in the venv (--no-build-isolation: no throw-away build environment per
-# package, 9.5 -> 6.6 s).
-PIP_INSTALL := $(BIN)/pip install -q --no-compile
-COMPILE := $(BIN)/python -m compileall -q -j 0
-$(VENV)/.runtime: requirements.txt
+# uv installs the requirements in about 12 s here, pip in about 45 (it resolves, unpacks and copies one
+# package after another); pip itself only installs uv.  PYTHONDONTWRITEBYTECODE is set on some machines
+# (this one): a module left uncompiled is then compiled again by every process that imports it (0.5 CPU s
+# for each robot process), so it is cleared here and each module is compiled once, by the first process
+# that imports it.  Compiling the whole venv instead (compileall -j 0) took 22 wall s, most of it on
+# modules no process imports.  The last step imports what every node imports, so the first team started
+# (8 processes at once) does not compile the same modules 8 times.
+export PYTHONDONTWRITEBYTECODE :=
+WARM := import matplotlib.pyplot, persmon_planner.demo, persmon_robot.robot_node, persmon_robot.fleet_node, \
+  persmon_robot.base_sim_node; from persmon_planner.nodes import clock_node, planner_node, monitor_node, world_node, viz_node
+UV_INSTALL := $(BIN)/uv pip install -q --python $(BIN)/python
+$(BIN)/uv:
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(PIP_INSTALL) --upgrade pip wheel
-	$(PIP_INSTALL) -r requirements.txt
-	$(COMPILE) $(VENV)/lib > /dev/null || true
+	$(BIN)/pip install -q uv
+
+$(VENV)/.runtime: requirements.txt | $(BIN)/uv
+	$(UV_INSTALL) -r requirements.txt
 	touch $@
 
-$(VENV)/.dev: requirements-dev.txt requirements.txt $(VENV)/.runtime
-	$(PIP_INSTALL) -r requirements-dev.txt
-	$(COMPILE) $(VENV)/lib > /dev/null || true
+$(VENV)/.dev: requirements-dev.txt requirements.txt $(VENV)/.runtime | $(BIN)/uv
+	$(UV_INSTALL) -r requirements-dev.txt
+	$(BIN)/python -c "import pytest, xdist, hypothesis, pytest_timeout"
 	touch $@
 
-# Non-editable install: pip installs data_files (ament markers, package.xml, lib/<pkg>/<exe>)
-# only for a real install.
-$(VENV)/.pkgs: $(VENV)/.runtime $(PKG_FILES)
-	$(BIN)/python -c "import wheel" 2>/dev/null || $(PIP_INSTALL) wheel  # (a venv made before wheel was in .runtime)
-	$(PIP_INSTALL) --no-deps --no-build-isolation --force-reinstall $(PKGS)
-	$(COMPILE) $(VENV)/lib/python3*/site-packages/persmon_* > /dev/null || true
+# Non-editable install: data_files (ament markers, package.xml, lib/<pkg>/<exe>) are installed only by a
+# real install.
+$(VENV)/.pkgs: $(VENV)/.runtime $(PKG_FILES) | $(BIN)/uv
+	$(UV_INSTALL) --no-deps --reinstall $(PKGS)
+	$(BIN)/python -c "$(WARM)"
 	touch $@
 
 venv: $(VENV)/.pkgs
