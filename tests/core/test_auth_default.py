@@ -84,14 +84,18 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
     # message below named the visits; a VOLATILE reader that matches a writer late misses its earlier samples)
     go = tmp_path / "listening"
     cmd = [str(exe), "demo", "--duration", "1500", "--speed", "100", "--pace", "lockstep", "--out", str(out),
-           "--timeout", "250", "--visit-readers", "1", "--start-after", str(go)] + ([] if auth else ["--no-auth"])
+           "--no-plot", "--timeout", "250", "--visit-readers", "1", "--start-after", str(go)]
+    cmd += [] if auth else ["--no-auth"]
     demo = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
     sent = 0
     try:
         def team_up() -> bool:
             logs = out / "logs"
             need = {"persmon_robot_0.log": "plan 0 from", "persmon_robot_1.log": "plan 0 from",
-                    "persmon_monitor.log": "monitor: plan 0"}
+                    "persmon_monitor.log": "monitor: plan 0",
+                    # the world too: in the control, a world slow to start took a forged plan first, never logged
+                    # plan 0, and the demo (whose start waits for that) held its clock until its timeout
+                    "persmon_world.log": "world: plan 0"}
             return all((logs / f).exists() and k in (logs / f).read_text() for f, k in need.items())
 
         def spin(wall: float) -> None:  # one callback per spin_once: handle every message queued
@@ -100,9 +104,11 @@ def test_forged_visits_and_commands_change_nothing_in_a_default_demo(tmp_path, a
                 executor.spin_once(timeout_sec=0.005)
 
         t_end = time.monotonic() + 250
-        # the two robots' visit writers and this node's own (the spray)
+        # the two robots' visit writers and this node's own (the spray); and the plan in force already taken
+        # (a depth-1 reader that matched the planner late, under load, had the genuine plan pushed out of its
+        # queue by the forged ones and ended with plans == [] once in CI)
         while demo.poll() is None and time.monotonic() < t_end and not (
-                team_up() and visits_sub.get_publisher_count() >= 3):
+                team_up() and visits_sub.get_publisher_count() >= 3 and plans):
             spin(0.1)
         go.touch()
         k = 0

@@ -48,7 +48,7 @@ def test_base_demo_runs_end_to_end(tmp_path):
 def _violations(out: Path, *extra: str) -> tuple[int, int]:
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--motion", "base", "--speed-cv", "0.2", "--duration", "1200",
-                        "--speed", "120", "--pace", "lockstep", "--window", "5", "--out", str(out),
+                        "--speed", "120", "--pace", "lockstep", "--window", "5", "--no-plot", "--out", str(out),
                         "--timeout", "240", *extra],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr

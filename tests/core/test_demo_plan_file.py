@@ -62,7 +62,8 @@ def test_demo_runs_a_walk_plan_file_and_a_markov_plan_file(tmp_path):
     walks = make_plan(tmp_path, "latency", "--algorithm", "tsp-spacing", "--robots", "3")
     out = tmp_path / "w"
     p = subprocess.run([str(EXE), "demo", "--plan", str(walks), "--duration", "600", "--speed", "100", "--pace",
-                        "lockstep", "--out", str(out), "--timeout", "200"], capture_output=True, text=True, timeout=300)
+                        "lockstep", "--no-plot", "--out", str(out), "--timeout", "200"], capture_output=True, text=True,
+                       timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     s = json.loads((out / "summary.json").read_text())
     given = Plan.from_json(walks.read_text())
@@ -77,7 +78,7 @@ def test_demo_runs_a_walk_plan_file_and_a_markov_plan_file(tmp_path):
     markov = make_plan(tmp_path, "markov", "--robots", "2", "--seed", "1")
     out = tmp_path / "m"
     p = subprocess.run([str(EXE), "demo", "--plan", str(markov), "--duration", "400", "--speed", "100", "--out",
-                        str(out), "--timeout", "200"], capture_output=True, text=True, timeout=300)
+                        str(out), "--no-plot", "--timeout", "200"], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     s = json.loads((out / "summary.json").read_text())
     given = Plan.from_json(markov.read_text())
@@ -104,7 +105,7 @@ def test_demo_runs_a_reactive_plan_file_and_refuses_an_unknown_strategy(tmp_path
     with pytest.raises(ValueError, match="algorithm"):
         load_plan_file(tmp_path / "bad.json", inst)
     out = tmp_path / "r"
-    p = subprocess.run([str(EXE), "demo", "--plan", str(path), "--duration", "400", "--speed", "max",
+    p = subprocess.run([str(EXE), "demo", "--plan", str(path), "--duration", "400", "--speed", "max", "--no-plot",
                         "--out", str(out), "--timeout", "200"], capture_output=True, text=True, timeout=280)
     assert p.returncode == 0, p.stdout + p.stderr
     s = json.loads((out / "summary.json").read_text())

@@ -129,7 +129,7 @@ sys.exit(spin_node(factory, on_shutdown=on_shutdown))
 PARENT = """
 import os, subprocess, sys, time
 env = dict(os.environ, PERSMON_SUPERVISOR_PID=str(os.getpid()),
-           PERSMON_SUPERVISOR_GRACE="3" if sys.argv[2] == "hang" else "20")
+           PERSMON_SUPERVISOR_GRACE="8" if sys.argv[2] == "hang" else "20")
 p = subprocess.Popen([sys.executable, "-c", sys.argv[1], sys.argv[2]], env=env, stdout=open(sys.argv[3], "w"))
 print(p.pid, flush=True)
 time.sleep(600)
@@ -139,7 +139,7 @@ time.sleep(600)
 @pytest.mark.parametrize("mode", ["normal", "hang"])
 def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode):
     """No PR_SET_PDEATHSIG here (the case of the CI run that left a node behind): the node notices that its
-    supervisor is gone and shuts down; one whose shutdown hangs is ended ``grace`` (3) s later, code 143.
+    supervisor is gone and shuts down; one whose shutdown hangs is ended ``grace`` (8) s later, code 143.
     (A normal node gets 20 s: a 1-2 s grace ended loaded nodes before their on_shutdown, see below.)"""
     log = tmp_path / "child.log"
     sup = subprocess.Popen([sys.executable, "-c", PARENT, CHILD, mode, str(log)], stdout=subprocess.PIPE, text=True)
@@ -157,12 +157,13 @@ def test_a_node_whose_supervisor_died_without_a_death_signal_ends(tmp_path, mode
 @pytest.mark.parametrize("mode", ["normal", "hang"])
 def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path, mode):
     """SIGINT to a node run by hand (no supervisor): it ends at once (code 0); one whose shutdown hangs is
-    ended ``$PERSMON_SHUTDOWN_GRACE`` (3) s after it with code 1, and stderr shows where it hung.  (The grace
+    ended ``$PERSMON_SHUTDOWN_GRACE`` (8) s after it with code 1, and stderr shows where it hung.  (The grace
     was 1 s for both: in a suite run at load ~14 the normal node, slow to get from the context's shutdown to
-    its on_shutdown, was ended by the watch before it printed; the normal node now has 20 s.)"""
+    its on_shutdown, was ended by the watch before it printed; the normal node now has 20 s.  The hanging one
+    had 3 s until a suite run on a loaded machine ended it, too, before its on_shutdown.)"""
     log, err = tmp_path / "child.log", tmp_path / "child.err"
     env = {k: v for k, v in os.environ.items() if k != "PERSMON_SUPERVISOR_PID"}
-    env["PERSMON_SHUTDOWN_GRACE"] = "3" if mode == "hang" else "20"
+    env["PERSMON_SHUTDOWN_GRACE"] = "8" if mode == "hang" else "20"
     with open(log, "w") as out, open(err, "w") as fh:
         p = subprocess.Popen([sys.executable, "-c", CHILD, mode], stdout=out, stderr=fh, env=env)
     assert wait_up(log), log.read_text() + err.read_text()
@@ -180,7 +181,7 @@ def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path,
     else:
         assert code == 1, err.read_text()
         text = err.read_text()
-        assert "did not end within 3 s of its shutdown" in text and "in on_shutdown" in text, text
+        assert "did not end within 8 s of its shutdown" in text and "in on_shutdown" in text, text
 
 
 def test_spin_node_that_has_returned_does_not_end_its_process_later(tmp_path):

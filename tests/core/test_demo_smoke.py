@@ -48,8 +48,9 @@ def test_demo_as_fast_as_possible_is_exact(tmp_path):
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--instance", str(inst_path), "--algorithm", "latency-walks",
                         "--robots", "4", "--duration", "20000", "--speed", "max", "--window", "1000",
-                        "--out", str(out)], capture_output=True, text=True, timeout=240)
+                        "--no-plot", "--out", str(out)], capture_output=True, text=True, timeout=240)
     assert p.returncode == 0, p.stdout + p.stderr
+    assert not (out / "patrol.png").exists() and f"wrote {out / 'visits.csv'}" in p.stdout  # --no-plot
     clock = (out / "logs" / "persmon_clock.log").read_text()
     assert "clock: lockstep, maxx" in clock and "reached stop_at=20000" in clock, clock[-500:]
     summary = json.loads((out / "summary.json").read_text())

@@ -25,7 +25,8 @@ UNLOADED_AFTER = 5.0  # wall s after the clock's start that the loaded start-up 
 
 def _demo(out: Path, *extra: str, timeout: float = 300) -> tuple[str, dict, list[tuple]]:
     p = subprocess.run([str(EXE), "demo", "--algorithm", "tsp-spacing", "--speed", "max", "--out", str(out),
-                        "--timeout", str(timeout - 60), *extra], capture_output=True, text=True, timeout=timeout)
+                        "--no-plot", "--timeout", str(timeout - 60), *extra], capture_output=True, text=True,
+                       timeout=timeout)
     assert p.returncode == 0, p.stdout + p.stderr
     s = json.loads((out / "summary.json").read_text())
     with open(out / "visits.csv") as fh:

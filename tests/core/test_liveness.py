@@ -42,6 +42,18 @@ def test_liveliness_loss_and_return():
     assert [e[:2] for e in w.check(12.0, 2.5)] == [("back", 0)]
 
 
+def test_a_report_makes_an_unmatched_robot_alive_but_does_not_revive_a_dead_one():
+    w = LivenessWatch(stuck_timeout=5.0, join_timeout=20.0)
+    w.set_plan({0: 10.0}, now=0.0, wall=0.0)
+    assert w.robots[0].alive is None
+    w.on_progress(0, 1.0, 0, wall=0.5)  # its match event never came: the report is proof enough
+    assert w.robots[0].alive is True and w.check(1.0, 0.5) == []
+    w.liveliness(0, False, wall=1.0)
+    w.on_progress(0, 2.0, 0, wall=1.1)  # a report handled after the event of its writer's death
+    assert w.robots[0].alive is False
+    assert [e[:2] for e in w.check(3.0, 1.2)] == [("lost", 0)]
+
+
 def test_stuck_counts_wall_time_from_when_the_monitor_passed_the_robot():
     w = watch(timeout=1000.0)  # no visit limit in play
     # time stood still (clock waiting) for a long wall while: nobody is stuck

@@ -33,7 +33,8 @@ def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rec") / "demo"
     # base motion: the bag then also holds the bases' standard odom / goal_pose traffic
     p = subprocess.run([str(EXE), "demo", "--record", "--motion", "base", "--speed-cv", "0.1", "--speed", "60",
-                        "--duration", "600", "--out", str(out)], capture_output=True, text=True, timeout=300)
+                        "--no-plot", "--duration", "600", "--out", str(out)], capture_output=True, text=True,
+                       timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "recorded" in p.stdout and "ros2 bag info" in p.stdout, p.stdout
     return out
@@ -237,7 +238,7 @@ def test_export_patrolling_sim_layout(run, tmp_path):
 @pytest.fixture(scope="module")
 def markov_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("rec_markov") / "demo"
-    p = subprocess.run([str(EXE), "demo", "--kind", "markov", "--record", "--no-viz", "--speed", "150",
+    p = subprocess.run([str(EXE), "demo", "--kind", "markov", "--record", "--no-viz", "--no-plot", "--speed", "150",
                         "--duration", "600", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     return out

@@ -30,7 +30,7 @@ def test_killed_robot_is_detected_and_the_patrol_recovers(tmp_path):
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--algorithm", "tsp-spacing", "--duration", "1500", "--speed", "50",
                         "--pace", "lockstep", "--window", str(WINDOW), "--lose-robot", "2",
-                        "--lose-at", "150", "--out", str(out), "--timeout", "240"],
+                        "--lose-at", "150", "--no-plot", "--out", str(out), "--timeout", "240"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "killed robot 2" in p.stdout
@@ -72,7 +72,7 @@ def test_killed_robot_in_a_distributed_markov_team(tmp_path):
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--kind", "markov", "--distributed", "--chain-search", "--instance",
                         str(path), "--robots", "3", "--duration", "1200", "--speed", "30", "--lose-robot", "2",
-                        "--lose-at", "400", "--out", str(out), "--timeout", "250"],
+                        "--lose-at", "400", "--no-plot", "--out", str(out), "--timeout", "250"],
                        capture_output=True, text=True, timeout=400)
     assert p.returncode == 0, p.stdout + p.stderr
     s = json.loads((out / "summary.json").read_text())

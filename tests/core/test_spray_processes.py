@@ -83,7 +83,7 @@ def test_sprayed_team_keeps_patrolling_with_exact_latencies(tmp_path):
     out = tmp_path / "demo"
     exe = Path(sys.executable).parent / "persmon"
     demo = subprocess.Popen([str(exe), "demo", "--team-key", str(key), "--speed", "40", "--pace", "lockstep",
-                             "--window", "10", "--out", str(out),
+                             "--window", "10", "--no-plot", "--out", str(out),
                              "--timeout", "300"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=dict(os.environ))
     inst = load_instance(default_instance_path())

@@ -82,6 +82,7 @@ def test_ros_base_noise_identical_to_sim(maps, tmp_path):
     assert sweep(cfg, out, "sim").returncode == 0
     p = sweep(cfg, out, "ros", jobs=1)
     assert p.returncode == 0, p.stderr
+    assert list(out.rglob("summary.json")) and not list(out.rglob("patrol.png"))  # a cell's demo: --no-plot
     (k,) = by_params(out, "sim")
     same_visits(out, by_params(out, "sim")[k], by_params(out, "ros")[k])
 

@@ -153,9 +153,9 @@ def test_robot_stepping_on_the_clock_answers_a_jump_before_its_timer(ros, tmp_pa
 
 
 def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
-    """``patrol_nodes`` in lockstep: walk robots step on the clock (two /clock subscriptions each:
-    rclpy's time source and their own), so the clock waits for one more per robot; free-running
-    and Markov robots keep one."""
+    """``patrol_nodes``: ideal-motion walk robots step on the clock, lockstep or free (two /clock
+    subscriptions each: rclpy's time source and their own), so the clock waits for one more per robot;
+    Markov robots and robots driving bases keep one."""
     from persmon_planner.scenario import patrol_nodes
 
     lock = patrol_nodes(robots=3, pace="lockstep", window=1000.0, viz=False)
@@ -164,8 +164,10 @@ def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     clock = next(s for s in lock if s.executable == "clock")
     assert clock.parameters["wait_for"] == (len(lock) - 1) + len(robots)
     free = patrol_nodes(robots=3, viz=False)
-    assert not any(s.parameters.get("step_on_clock") for s in free if s.executable == "robot")
-    assert next(s for s in free if s.executable == "clock").parameters["wait_for"] == len(free) - 1
+    assert all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25 for s in free if s.executable == "robot")
+    assert next(s for s in free if s.executable == "clock").parameters["wait_for"] == len(free) - 1 + 3
+    base = patrol_nodes(robots=3, viz=False, motion="base")
+    assert not any(s.parameters.get("step_on_clock") for s in base if s.executable == "robot")
     markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)
     assert not any(s.parameters.get("step_on_clock") for s in markov if s.executable == "robot")
     assert next(s for s in markov if s.executable == "clock").parameters["wait_for"] == len(markov) - 1

@@ -73,6 +73,10 @@ def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/demo", help="directory for visits.csv, summary.json, patrol.png")
     p.add_argument("--timeout", type=float, default=None,
                    help="wall seconds before giving up (default: 1.5 x duration / speed + 60 s for start-up)")
+    p.add_argument("--plot", action=argparse.BooleanOptionalAction, default=True,
+                   help="draw the run's figures into --out at the end (patrol.png; Markov runs partition.png, "
+                        "markov_maps.png, online.png; default on); --no-plot for scripted runs that read the "
+                        "CSV and JSON only (matplotlib's import and the drawing are about 1.3 CPU s)")
     p.add_argument("--viz", action=argparse.BooleanOptionalAction, default=None,
                    help="start the viz node (/persmon/markers for RViz or Foxglove; default: with --record only, "
                         "as it is one more process on the machine)")
@@ -287,7 +291,11 @@ def run_markov_demo(args: argparse.Namespace, inst, inst_path: str) -> int:
         params = [e for e in s.get("status", []) if e.get("event") == "params"]
         print(f"online: {len(params)} parameter updates" + ("" if not params else f", the last at t="
               f"{params[-1]['time']:g}: {online_changes(inst, params[-1])}"))
-        print(f"wrote {save_online_figure(out / 'online.png', inst, params, args.change_at or None, duration)}")
+        if getattr(args, "plot", True):
+            print(f"wrote {save_online_figure(out / 'online.png', inst, params, args.change_at or None, duration)}")
+    if not getattr(args, "plot", True):
+        print(f"wrote {out / 'visits.csv'}, {summary_path}")
+        return code
     team = obj[-1]["partition"] if obj else {str(r.robot): r.vertices for r in first.robots}
     png = save_partition_figure(out / "partition.png", inst, {int(r): [inst.idx(v) for v in vs]
                                                               for r, vs in team.items()})
@@ -550,6 +558,9 @@ def run_demo(args: argparse.Namespace) -> int:
     walks = list(plan_to_walks(inst, plan).values())
     if args.motion == "base":
         report_base_run(inst, walks, noise, v, a, d, float(summary["time"]), summary)
+    if not getattr(args, "plot", True):
+        print(f"wrote {out / 'visits.csv'}, {summary_path}")
+        return code
     png = save_patrol_figure(out / "patrol.png", inst, walks, v, a, d, float(summary["time"]))
     print(f"wrote {png}, {out / 'visits.csv'}, {summary_path}")
     return code

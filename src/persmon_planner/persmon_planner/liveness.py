@@ -103,6 +103,12 @@ class LivenessWatch:
         """The robot has processed up to ``t``; its ``sent`` visits are all it made up to ``complete``
         (default ``t``; earlier when visits wait in its outbox)."""
         st = self.robot(r)
+        if st.alive is None:
+            # a report is proof of a matched, live writer: the liveliness-changed event of a match can be missed
+            # (seen once: a 12-robot start-up with a busy loop on each core left one robot at None for the whole
+            # run, tests/core/test_fleet.py).  Not from False: a dead writer's last report may be handled after
+            # the event of its death.
+            st.alive = True
         c = t if complete is None else min(t, complete)
         if not st.progress_heard or int(sent) < st.sent:
             # the first report heard (a monitor started while the team runs), or a robot started again (its count

@@ -57,10 +57,13 @@ class NodeSpec:
 
 
 # /clock messages per wall s (``rate`` None): each wakes every node of the team.  A free clock's robots compute
-# their visits exactly whatever the step, so 20 (default demo: 12.9 instead of 14.1 CPU s here); a lockstep clock
-# moves at most once per message, so 50 keeps its top speed
-FREE_CLOCK_RATE = 20.0
-LOCKSTEP_CLOCK_RATE = 50.0
+# their visits exactly whatever the step, so 10 (default demo: 12.9 instead of 14.1 CPU s here at 20 instead of
+# 50; 10 and robots that step on it, below: 9.4 instead of 10.6).  A lockstep clock moves at most once per
+# message, at most ``window`` past the slowest progress: 25 (it was 50) still lets a 5 sim s window run at 120x,
+# and ``--speed max`` with the default window is bound by the nodes' work, not the rate (4 robots, 20,000 sim s:
+# 5.9 wall s at 50 and at 25).  The default patrol at 100x for 1500 sim s: 15.9 CPU s at 50, 11.4 at 25.
+FREE_CLOCK_RATE = 10.0
+LOCKSTEP_CLOCK_RATE = 25.0
 MONITOR_FREE_TICK = 0.1  # wall s between the monitor's steps on a free clock (each is a wake-up, bench/node_wakeups.py)
 LOCKSTEP_TICK = 0.25  # wall s between a lockstep walk robot's timer steps (it also steps on each /clock jump)
 
@@ -114,16 +117,19 @@ def patrol_nodes(
     ``extra_visit_readers``: readers of /persmon/visits outside the team (a logger, a test's subscriber) the
     robots' first visits wait for too.
     ``visit_batch``: the robots send up to this many visits of one tick in one ``visits`` message;
-    ``robot_tick``: wall s between an ideal-motion walk robot's steps (each step of 22 processes costs the
-    machine a wake-up; its visits are exact whatever the step)."""
+    ``robot_tick``: wall s between an ideal-motion walk or reactive robot's timer steps (at least
+    ``LOCKSTEP_TICK``: they step on each /clock message too; a Markov robot's tick stays its own default,
+    token passing runs on it)."""
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     if rate is None:
         rate = LOCKSTEP_CLOCK_RATE if pace == "lockstep" else FREE_CLOCK_RATE
     base = motion == "base"
     irsim = base and (base_params or {}).get("engine") == "irsim"  # one base_sim for all robots
-    # ideal walk and reactive robots on a lockstep clock step on it
-    step_on_clock = pace == "lockstep" and kind in ("walks", "reactive") and not base
+    # ideal walk and reactive robots step on the clock (one wake-up per /clock message for rclpy's time source
+    # and the step together; their timer only retries and beats): a lockstep clock waits for their progress,
+    # and on a free clock it halves their wake-ups (20 + 20 a wall s before)
+    step_on_clock = kind in ("walks", "reactive") and not base
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",

@@ -77,7 +77,8 @@ def demo_args(cell: Cell, inst_file: str, out: str, plan_file: str = "") -> list
     a = ["demo", "--instance", inst_file] + (["--plan", plan_file] if plan_file else [])
     a += ["--algorithm", cell["algorithm"], "--robots", str(cell["robots"]),
          "--duration", f"{cell['duration']:g}", "--speed", "max", "--pace", "lockstep", "--out", out,
-         "--seed", str(cell["seed"]), "--drain-timeout", "30"]
+         "--seed", str(cell["seed"]), "--drain-timeout", "30",
+         "--no-plot"]  # a sweep reads the cell's visits and summary; its report draws the figures
     if kind in ("markov", "reactive"):
         a += ["--kind", kind]
     if cell["motion"] == "base":
