@@ -170,6 +170,11 @@ def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     assert not any(s.parameters.get("step_on_clock") for s in base if s.executable == "robot")
     markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)
     assert not any(s.parameters.get("step_on_clock") for s in markov if s.executable == "robot")
+    # /clock rates (scenario.py): walks 25 Hz lockstep and 10 free; Markov teams 50 and 20
+    rate = {name: next(s for s in specs if s.executable == "clock").parameters["rate"]
+            for name, specs in (("lock", lock), ("free", free), ("markov", markov),
+                                ("markov-free", patrol_nodes(robots=3, kind="markov", viz=False)))}
+    assert rate == {"lock": 25.0, "free": 10.0, "markov": 50.0, "markov-free": 20.0}
     assert next(s for s in markov if s.executable == "clock").parameters["wait_for"] == len(markov) - 1
     monitor = next(s for s in lock if s.executable == "monitor")
     assert monitor.parameters["write_period"] == 5.0

@@ -64,6 +64,11 @@ class NodeSpec:
 # 5.9 wall s at 50 and at 25).  The default patrol at 100x for 1500 sim s: 15.9 CPU s at 50, 11.4 at 25.
 FREE_CLOCK_RATE = 10.0
 LOCKSTEP_CLOCK_RATE = 25.0
+# Markov teams keep 20 and 50: with the lockstep clock at 25 Hz the distributed test (3 robots, 40x, chain
+# search; tests/core/test_distributed_processes.py) converged in 8 rounds to 0.885 of the centralised ascent in 2
+# of 4 runs, at 50 Hz in 18-32 rounds to 1.02-1.23 in 3 of 3.  Why the ring stops earlier on coarser time steps
+# is not known (its timeouts are simulated seconds: bench/README, session 12).
+MARKOV_CLOCK_RATES = {"free": 20.0, "lockstep": 50.0}
 MONITOR_FREE_TICK = 0.1  # wall s between the monitor's steps on a free clock (each is a wake-up, bench/node_wakeups.py)
 LOCKSTEP_TICK = 0.25  # wall s between a lockstep walk robot's timer steps (it also steps on each /clock jump)
 
@@ -123,7 +128,10 @@ def patrol_nodes(
     if motion not in ("ideal", "base"):
         raise ValueError(f"motion: 'ideal' or 'base', got {motion!r}")
     if rate is None:
-        rate = LOCKSTEP_CLOCK_RATE if pace == "lockstep" else FREE_CLOCK_RATE
+        if kind == "markov":
+            rate = MARKOV_CLOCK_RATES["lockstep" if pace == "lockstep" else "free"]
+        else:
+            rate = LOCKSTEP_CLOCK_RATE if pace == "lockstep" else FREE_CLOCK_RATE
     base = motion == "base"
     irsim = base and (base_params or {}).get("engine") == "irsim"  # one base_sim for all robots
     # ideal walk and reactive robots step on the clock (one wake-up per /clock message for rclpy's time source
