@@ -149,3 +149,64 @@ def test_f_of_a_sticky_chain_matches_a_long_simulation(inst, sets):
     mc = monte_carlo(inst, [pol], replicas=24, window=60 * H, burn_in=5 * H, events_per_vertex=300, seed=3)
     assert abs(mc.f - f) <= 4 * mc.f_se, (mc.f, mc.f_se, f)
     assert f > ob.expected_reward(inst, [random_walk(inst, vs)])
+
+
+def test_dense_closed_classes_equal_scipys_strong_components():
+    """``closed_classes_dense`` (the transitive closure used up to ``SMALL_CLOSURE`` vertices) against scipy's
+    strongly connected components with the closed ones kept, on random sparse digraphs with and without self
+    loops, 1 to 40 vertices."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from persmon_planner.stochastic.model import closed_classes_dense
+
+    rng = np.random.default_rng(7)
+    kinds = set()
+    for trial in range(400):
+        k = int(rng.integers(1, 41))
+        support = rng.random((k, k)) < rng.choice([0.02, 0.06, 0.15, 0.4])
+        if trial % 2:
+            support |= np.eye(k, dtype=bool)
+        n, lab = connected_components(csr_matrix(support), directed=True, connection="strong")
+        r, c = np.nonzero(support)
+        leaving = np.zeros(n, dtype=bool)
+        leaving[lab[r][lab[r] != lab[c]]] = True
+        want = sorted(tuple(np.nonzero(lab == cc)[0]) for cc in range(n) if not leaving[cc])
+        got = [tuple(c) for c in closed_classes_dense(support)]
+        assert got == sorted(got) and got == want, (k, got, want)
+        kinds.add(min(len(want), 3))
+    assert kinds == {1, 2, 3}  # one, two and several closed classes all occurred
+
+
+def test_hitting_times_from_one_inverse_equal_the_k_solves():
+    """``hitting_times_irreducible`` (patrol_violation's fast path) against ``mean_hitting_times`` (a linear
+    system per target) on random irreducible chains of 2-12 vertices of a 4.9.1 instance, sticky ones too."""
+    from persmon_planner.stochastic.mixing import hitting_times_irreducible
+
+    inst = random_stochastic_instance(20, seed=3)
+    model = ob.as_model(inst)
+    rng = np.random.default_rng(11)
+    tested = sticky = 0
+    for _ in range(1200):
+        k = int(rng.integers(2, 13))
+        vs = sorted(rng.choice(inst.n, size=k, replace=False).tolist())
+        space = model.space(vs)
+        W = np.where(space.mask, rng.random((k, k)) ** 3, 0.0)
+        if rng.random() < 0.3:  # sticky: the mixing the bound is there to catch
+            W += np.diag(rng.random(k) * 500.0)
+        P = W / W.sum(axis=1, keepdims=True)
+        classes = space.closed_classes(P)
+        if len(classes) != 1 or len(classes[0]) != k:
+            continue
+        want = mean_hitting_times(space, P)
+        got = hitting_times_irreducible(space, P)
+        # both lose digits on chains that barely mix (hitting times of 1e9: 3e-7 relative; of 1e15: 1 %); where
+        # the mixing bound decides (hundreds to thousands of time units here) they agree to 1e-9
+        if want.max() < 1e8:
+            rtol = 1e-9 if want.max() < 1e5 else 1e-5
+            assert np.allclose(got, want, rtol=rtol, atol=rtol * want.max()), (vs, np.abs(got - want).max())
+        bound = random_walk_bound(space)
+        assert (got.max() <= bound) == (want.max() <= bound)
+        tested += 1
+        sticky += want.max() > 1e5
+    assert tested > 200 and sticky > 10, (tested, sticky)

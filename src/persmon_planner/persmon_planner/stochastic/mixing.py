@@ -62,6 +62,29 @@ def mean_hitting_times(space: RobotSpace, P: np.ndarray) -> np.ndarray:
     return m
 
 
+def hitting_times_irreducible(space: RobotSpace, P: np.ndarray) -> np.ndarray:
+    """:func:`mean_hitting_times` of an *irreducible* ``P`` from one inverse instead of ``k`` solves (the
+    admissibility check of every candidate chain; 10 vertices: about 4 x faster).
+
+    ``G = (I - P + J)^-1`` (``J`` all ones) is a generalised inverse of ``I - P``: ``pi = 1' G`` is the
+    stationary law and ``x = G b`` solves ``(I - P) x = b`` whenever ``pi b = 0``.  With ``m_j`` the vector of
+    times to reach ``j`` (its ``j``-th entry the return time), ``(I - P) m_j = mu - P[:, j] R_j`` and
+    ``pi``-weighting gives ``R_j = pi mu / pi_j``; so ``m_j = G (mu - P[:, j] R_j) + c_j 1``, and ``c_j``
+    follows from the ``j``-th entry being ``R_j``."""
+    P = np.asarray(P, dtype=float)
+    k = space.k
+    L = np.where(space.mask, space.model.lengths[np.ix_(space.vs, space.vs)], 0.0)
+    mu = (P * L).sum(axis=1)
+    G = np.linalg.inv(np.eye(k) - P + 1.0)
+    pi = G.sum(axis=0)
+    R = float(pi @ mu) / pi
+    GP, Gmu = G @ P, G @ mu
+    c = R - Gmu + np.diagonal(GP) * R
+    m = Gmu[:, None] - GP * R[None, :] + c[None, :]
+    np.fill_diagonal(m, 0.0)
+    return np.maximum(m, 0.0)
+
+
 def random_walk_bound(space: RobotSpace, factor: float = MIXING_FACTOR) -> float:
     """``factor * H(simple random walk on the set)`` (cached on the space for the default factor)."""
     cache = space.__dict__.setdefault("_mixing_bound", {})
@@ -79,7 +102,7 @@ def patrol_violation(space: RobotSpace, P: np.ndarray, factor: float = MIXING_FA
                 f"({len(classes)} closed class(es), sizes {[len(c) for c in classes]})")
     if space.k == 1:
         return None
-    h = float(mean_hitting_times(space, P).max())
+    h = float(hitting_times_irreducible(space, P).max())
     bound = random_walk_bound(space, factor)
     if not h <= bound * (1.0 + 1e-9):
         return (f"worst mean first-passage time {h:.4g} exceeds the mixing bound {bound:.4g} "
