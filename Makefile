@@ -58,9 +58,16 @@ demo: $(VENV)/.pkgs
 ## TESTS=... runs a subset, PYTEST_ARGS=... adds pytest options, TEST_JOBS=N runs N pytest-xdist
 ## workers (0: no xdist). Each test holds its own ROS domain (tests/conftest.py), so workers do not
 ## hear each other; tests marked xdist_group run one after another on one worker (--dist loadgroup).
-TESTS ?= tests src/persmon_msgs_json/test src/persmon_planner/test src/persmon_robot/test
+ALL_TESTS := tests src/persmon_msgs_json/test src/persmon_planner/test src/persmon_robot/test
+TESTS ?= $(ALL_TESTS)
 TEST_JOBS ?= 4
-test: $(VENV)/.pkgs $(VENV)/.dev
+# One collection of the suite before the workers start: they would each compile the modules the tests import
+# (a fresh venv: 14 CPU s a collection, 4 once compiled); this compiles them once.
+$(VENV)/.warm: $(VENV)/.pkgs $(VENV)/.dev
+	$(BIN)/python -m pytest --collect-only -q -p no:cacheprovider -p no:xdist $(ALL_TESTS) > /dev/null || true
+	touch $@
+
+test: $(VENV)/.pkgs $(VENV)/.dev $(VENV)/.warm
 	mkdir -p out
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( RANDOM % 100 + 101 ))} $(BIN)/python -m pytest \
 	  $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgroup) $(TESTS) $(PYTEST_ARGS); \
