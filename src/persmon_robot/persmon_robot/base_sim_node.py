@@ -328,7 +328,10 @@ class BaseSimNode(DescribedNode):
         self.advance(now_s(self))
 
     def advance(self, t: float) -> None:
-        """Publish odometry at ``t`` (and at the exact arrival, if the move ended since the last report)."""
+        """Publish odometry at ``t`` (and at the exact arrival, if the move ended since the last report), only
+        when ``t`` is past the last one sent: the timer runs at 50 Hz and a lockstep clock at 49x moved about 10
+        times a wall s, so a moving base sent each pose about 5 times (its robot, the clock and the monitor
+        woke for each; a lockstep 1200 sim s run with 2 bases: 30.2 CPU s before)."""
         tr = self.trav
         if tr is not None:
             if t >= tr.t_end:  # arrived since the last tick: odometry at the exact moment, then rest
@@ -337,7 +340,8 @@ class BaseSimNode(DescribedNode):
                 self.pos, self.rest_since, self.trav = tr.p1.copy(), tr.t_end, None
                 self.at_vertex = self.goal_vertex
             else:
-                self.publish_odom(t, tr.position(t), tr.speed(t))
+                if t > self.last_pub:  # a stamp already sent says nothing new (moving, the pose is a function of t)
+                    self.publish_odom(t, tr.position(t), tr.speed(t))
                 return
         if t > self.last_pub:
             self.publish_odom(t)
