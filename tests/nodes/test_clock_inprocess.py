@@ -189,5 +189,9 @@ def test_clock_ignores_use_sim_time_with_one_warning(ros):
         while time.monotonic() - t0 < 60:
             ros.executor.spin_once(timeout_sec=0.01)
     assert node.done
+    # its timer would end the spin below again (SystemExit at its next tick: seen once in CI, the last /clock
+    # message not yet at the driver), so the driver alone waits for that message
+    ros.pause(node)
     ros.spin_until(lambda: got and got[-1] == 20.0, timeout=10)
+    node.destroy_node()
     assert got and got[-1] == 20.0
