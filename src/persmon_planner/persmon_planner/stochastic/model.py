@@ -322,7 +322,7 @@ class StochasticModel:
 
 
 # Up to this many vertices the closed classes come from a dense transitive closure (numpy), above it from
-# scipy's strongly connected components: on 10-vertex chains 0.6 ms -> 0.03 ms a call (a robot's chain search
+# scipy's strongly connected components: on 10-vertex chains 0.6 -> 0.13 ms a call, profiled (a robot's chain search
 # and the centralised ascent with ``patrol`` check thousands of candidate chains).
 SMALL_CLOSURE = 64
 
