@@ -16,6 +16,11 @@ export MPLBACKEND := Agg
 
 .PHONY: demo test lint bench venv clean docs
 
+# One OpenBLAS thread per process for the demo and the tests (unless set): numpy's OpenBLAS starts a thread per
+# core at import and stops it at exit, about 120 CPU ms of each of the suite's hundreds of node and CLI processes
+# (`import numpy`: 343 -> 217 ms, median of 20), and four pytest workers on two cores gain nothing from more.
+demo test: export OPENBLAS_NUM_THREADS ?= 1
+
 # uv installs the requirements in about 12 s here, pip in about 45 (it resolves, unpacks and copies one
 # package after another); pip itself only installs uv.  PYTHONDONTWRITEBYTECODE is set on some machines
 # (this one): a module left uncompiled is then compiled again by every process that imports it (0.5 CPU s

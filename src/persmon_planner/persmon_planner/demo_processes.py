@@ -47,6 +47,10 @@ def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("HOME", str(Path.cwd() / "out" / "home"))
+    # one OpenBLAS thread per node unless asked otherwise: numpy's OpenBLAS starts a thread per core at import and
+    # stops them at exit, about 120 CPU ms of every node's start-up and end here (343 -> 217 ms for `import numpy`,
+    # median of 20, bench/README session 13), and the nodes' matrices (n <= a few hundred) gain nothing from them
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     env["PERSMON_SUPERVISOR_PID"] = str(os.getpid())  # nodes/common.watch_supervisor: no node outlives the demo
     if "AMENT_PREFIX_PATH" not in env:
         env["AMENT_PREFIX_PATH"] = sys.prefix
