@@ -26,8 +26,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from ..instance.durations import FixedDuration
 from .model import MarkovPolicy, StochasticModel
@@ -64,6 +62,11 @@ def _path_insertions(L: np.ndarray, x: int, y: int, free: list[int]) -> list[tup
     W[1:m + 1, 1:m + 1] = L[np.ix_(f, f)]
     np.fill_diagonal(W, 0.0)
     W[1:m + 1, m + 1] = L[f, y]
+    # imported here: scipy.sparse.csgraph costs about 0.4 s, and every node that takes a Markov plan imports this
+    # module (stochastic.api) but only the planner's orienteering tours call it
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
     G = csr_matrix(W)
     d1, p1 = dijkstra(G, indices=0, return_predecessors=True)
     d2, p2 = dijkstra(G.T.tocsr(), indices=m + 1, return_predecessors=True)
