@@ -51,9 +51,9 @@ def test_fleets_group_the_robots_and_keep_every_other_node():
     def wait(specs):
         return next(s for s in specs if s.executable == "clock").parameters["wait_for"]
 
-    assert wait(lock) == 4 + 5 * 2  # planner, world, the monitor twice (it steps on the clock); each robot twice
-    assert wait(fleets(lock, 2, keep=(3,))) == 4 + 2 * 2 + 2  # two fleets twice, robot 3 twice
-    assert wait(lock) == 4 + 5 * 2  # the specs given are not changed
+    assert wait(lock) == 3 + 5 * 2  # planner, monitor, world; each robot twice
+    assert wait(fleets(lock, 2, keep=(3,))) == 3 + 2 * 2 + 2  # two fleets twice, robot 3 twice
+    assert wait(lock) == 3 + 5 * 2  # the specs given are not changed
     big = {s.executable: s.parameters for s in fleets(patrol_nodes(robots=60, instance="x.json", pace="lockstep"), 30)}
     assert big["clock"]["stall_timeout"] == 30.0 and big["monitor"]["stuck_timeout"] == 30.0  # K wall s, K = 30
     small = {s.executable: s.parameters for s in fleets(lock, 2)}

@@ -155,31 +155,26 @@ def test_robot_stepping_on_the_clock_answers_a_jump_before_its_timer(ros, tmp_pa
 def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     """``patrol_nodes``: ideal-motion walk robots step on the clock, lockstep or free (two /clock
     subscriptions each: rclpy's time source and their own), so the clock waits for one more per robot;
-    so do ideal Markov robots and the monitor on a lockstep clock; robots driving bases keep one."""
+    Markov robots and robots driving bases keep one."""
     from persmon_planner.scenario import patrol_nodes
 
     lock = patrol_nodes(robots=3, pace="lockstep", window=1000.0, viz=False)
     robots = [s for s in lock if s.executable == "robot"]
     assert all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25 for s in robots)
     clock = next(s for s in lock if s.executable == "clock")
-    assert clock.parameters["wait_for"] == (len(lock) - 1) + len(robots) + 1  # + the monitor's own
-    monitor = next(s for s in lock if s.executable == "monitor")
-    assert monitor.parameters["step_on_clock"] and monitor.parameters["tick"] == 0.25
+    assert clock.parameters["wait_for"] == (len(lock) - 1) + len(robots)
     free = patrol_nodes(robots=3, viz=False)
     assert all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25 for s in free if s.executable == "robot")
     assert next(s for s in free if s.executable == "clock").parameters["wait_for"] == len(free) - 1 + 3
     base = patrol_nodes(robots=3, viz=False, motion="base")
     assert not any(s.parameters.get("step_on_clock") for s in base if s.executable == "robot")
     markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)
-    assert all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25 and s.parameters["progress_period"] == 0.05
-               for s in markov if s.executable == "robot")
-    markov_free = patrol_nodes(robots=3, kind="markov", viz=False)
-    assert not any(s.parameters.get("step_on_clock") for s in markov_free if s.executable in ("robot", "monitor"))
-    assert next(s for s in markov_free if s.executable == "clock").parameters["wait_for"] == len(markov_free) - 1
+    assert not any(s.parameters.get("step_on_clock") for s in markov if s.executable == "robot")
     # /clock rates (scenario.py): walks 25 Hz lockstep and 10 free; Markov teams 50 and 20
     rate = {name: next(s for s in specs if s.executable == "clock").parameters["rate"]
             for name, specs in (("lock", lock), ("free", free), ("markov", markov),
-                                ("markov-free", markov_free))}
+                                ("markov-free", patrol_nodes(robots=3, kind="markov", viz=False)))}
     assert rate == {"lock": 25.0, "free": 10.0, "markov": 50.0, "markov-free": 20.0}
-    assert next(s for s in markov if s.executable == "clock").parameters["wait_for"] == len(markov) - 1 + 3 + 1
+    assert next(s for s in markov if s.executable == "clock").parameters["wait_for"] == len(markov) - 1
+    monitor = next(s for s in lock if s.executable == "monitor")
     assert monitor.parameters["write_period"] == 5.0

@@ -138,9 +138,6 @@ def patrol_nodes(
     # and the step together; their timer only retries and beats): a lockstep clock waits for their progress,
     # and on a free clock it halves their wake-ups (20 + 20 a wall s before)
     step_on_clock = kind in ("walks", "reactive") and not base
-    # ideal Markov robots on a lockstep clock step on it too (their time moves only with /clock, so a 50 Hz timer
-    # between two messages steps at the same time again), with their progress at most 20 times a wall s as before
-    markov_step = kind == "markov" and not base and pace == "lockstep"
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
@@ -155,11 +152,9 @@ def patrol_nodes(
         NodeSpec("persmon_planner", "clock", "persmon-clock", "persmon_clock",
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, world, every robot (and its base), estimator, viz and recorder listen to /clock
-                  # (a robot stepping on the clock subscribes to /clock twice: rclpy's time source and its own; so does
-                  # the monitor on a lockstep clock)
-                  "wait_for": robots * ((2 if base and not irsim else 1) + int(step_on_clock or markov_step))
-                  + (1 if irsim else 0)
-                  + 3 + int(pace == "lockstep") + len(extra),
+                  # (a robot stepping on the clock subscribes to /clock twice: rclpy's time source and its own)
+                  "wait_for": robots * ((2 if base and not irsim else 1) + int(step_on_clock)) + (1 if irsim else 0)
+                  + 3 + len(extra),
                   "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
                  {"instance": instance, "kind": kind, "algorithm": algorithm, "objective": objective,
@@ -173,10 +168,8 @@ def patrol_nodes(
                   "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
                   # a lockstep clock at full speed waits for the monitor: files less often
                   "write_period": 5.0 if pace == "lockstep" else 1.0,
-                  # a free clock does not wait for the monitor's progress: it steps 10 times a wall s, not 50; a
-                  # lockstep clock does, and the monitor steps on each of its jumps (its timer only when time stands still)
-                  **({"tick": MONITOR_FREE_TICK} if pace != "lockstep" else
-                     {"step_on_clock": True, "tick": LOCKSTEP_TICK}), **(monitor_params or {})}),
+                  # a free clock does not wait for the monitor's progress: it steps 10 times a wall s, not 50
+                  **({"tick": MONITOR_FREE_TICK} if pace != "lockstep" else {}), **(monitor_params or {})}),
         NodeSpec("persmon_planner", "world", "persmon-world", "persmon_world",
                  {"event_rate": float(event_rate), **(world_params or {})}),
     ]
@@ -192,8 +185,6 @@ def patrol_nodes(
             params["tick"] = float(robot_tick)
             if step_on_clock:  # step when the clock jumps; the timer only retries and beats
                 params.update(step_on_clock=True, tick=max(float(robot_tick), LOCKSTEP_TICK))
-        elif markov_step:
-            params.update(step_on_clock=True, tick=LOCKSTEP_TICK, progress_period=0.05)
         # the first visits (a base's arrival at its start vertex) wait for every reader: monitor, world
         # (the robots' sensor), estimator, viz, recorder
         params["visit_readers"] = (2 + int(bool(estimate)) + int(bool(viz)) + int(bool(record))

@@ -55,8 +55,7 @@ class RobotNode(DescribedNode):
     ``visit_readers``: how many readers to wait for before the first visit (monitor, recorder, viz).
     ``step_on_clock``: also step on every /clock message that moves time (for a lockstep clock, which
     publishes only when time moves: the robot answers a jump at once instead of at its next tick, so
-    ``tick`` can be long and an idle team costs the machine few wake-ups); ``progress_period`` (wall s between
-    its progress messages at most; -1: 0 when stepping on the clock, every step, else 0.05).
+    ``tick`` can be long and an idle team costs the machine few wake-ups).
     ``comm_loss``, ``comm_delay``, ``comm_range``: the comm model applied on receipt to what robots tell
     each other (reactive plans' team messages, the distributed algorithm's heartbeats and tokens; see
     persmon_robot.reactive_role, which also follows ``reactive`` plans).
@@ -116,10 +115,9 @@ class RobotNode(DescribedNode):
         self.had_reader = False
         self.step_on_clock = bool(self.declare_parameter("step_on_clock", False).value)
         # stepping on the clock, a robot reports each step's progress (a lockstep clock waits for it)
-        period = float(self.declare_parameter("progress_period", -1.0).value)
         self.progress = ProgressPublisher(self, f"robot_{self.robot_id}",
                                           float(self.declare_parameter("lease", DEFAULT_LEASE).value),
-                                          period=(0.0 if self.step_on_clock else 0.05) if period < 0 else period)
+                                          period=0.0 if self.step_on_clock else 0.05)
         self.visit_readers = max(1, int(self.declare_parameter("visit_readers", 1).value))
         self.last_vertex: int | None = None
         self.last_depart = 0.0

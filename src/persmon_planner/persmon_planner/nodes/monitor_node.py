@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from persmon_msgs_json import (
@@ -81,10 +80,7 @@ class MonitorNode(MonitorInputs, DescribedNode):
     ``dedup_window`` (sim s: a robot's visits this close to its latest are recognised when repeated),
     ``replay_period`` (wall s between replay requests until every robot of the plan has answered; 0 = never);
     ``tick`` (wall s between the monitor's steps: liveness, reports, files, and its progress, which a
-    lockstep clock paces by, so ``persmon demo`` keeps the default 0.02 there and takes 0.1 on a free clock);
-    ``step_on_clock`` (also step on every /clock message that moves time: ``persmon demo`` sets it on a lockstep
-    clock with a ``tick`` of 0.25, so the steps that report the monitor's progress come with the jumps of time,
-    not as 50 timer wake-ups a wall s, most of them between two jumps)."""
+    lockstep clock paces by, so ``persmon demo`` keeps the default 0.02 there and takes 0.1 on a free clock)."""
 
     PARAM_DOCS = "monitor"
 
@@ -158,17 +154,6 @@ class MonitorNode(MonitorInputs, DescribedNode):
         if not tick > 0:
             raise ValueError(f"tick must be > 0 wall s, got {tick}")
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.clock_seen = -math.inf
-        if bool(self.declare_parameter("step_on_clock", False).value):
-            self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, 10)
-
-    def on_clock(self, msg: ClockMsg) -> None:
-        """``step_on_clock``: a step at the time the message carries (rclpy's time source may not have set the
-        node's clock from the same message yet)."""
-        t = msg.clock.sec + msg.clock.nanosec * 1e-9
-        if t > self.clock_seen:
-            self.clock_seen = t
-            self.on_tick(t)
 
     # ------------------------------------------------------------------ inputs
     def on_instance(self, msg: InstanceMsg) -> None:
@@ -374,8 +359,8 @@ class MonitorNode(MonitorInputs, DescribedNode):
     def report(self, now: float) -> LatencyReport | None:
         return None if self.tracker is None else ms.latency_report(self.inst, self.tracker, now, self.warmup)
 
-    def on_tick(self, at: float | None = None) -> None:
-        now = now_s(self) if at is None else max(at, now_s(self))
+    def on_tick(self) -> None:
+        now = now_s(self)
         self.visit_publishers.check(len(self.plan.robots) if self.plan is not None else 0)
         self.domain.check()
         self.request_replay()

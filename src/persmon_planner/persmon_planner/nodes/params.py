@@ -107,7 +107,6 @@ PARAMETERS: dict[str, str] = {
     "visit_batch": "visits sent in one message at most",
     "outbox_limit": "visits held while no monitor is matched",
     "step_on_clock": "step on every /clock jump (lockstep) instead of the tick timer only",
-    "progress_period": "wall s between progress messages at most (-1: 0 stepping on the clock, else 0.05)",
     "visit_readers": "visit readers to be matched before visits are sent",
     "comm_loss": "probability that this robot drops a message from another robot (strategy messages, heartbeats, "
                  "tokens; not visits to the monitor)",
