@@ -187,21 +187,26 @@ def test_a_node_whose_shutdown_hangs_after_sigint_ends_with_its_stacks(tmp_path,
 def test_spin_node_that_has_returned_does_not_end_its_process_later(tmp_path):
     """A program (a test, say) that ran ``spin_node`` and goes on after it: the shutdown watch ends with the
     node's clean-up, so ``$PERSMON_SHUTDOWN_GRACE`` later the program is still there (a pytest worker that
-    had run ``spin_node`` in-process was ended 20 s later, in the middle of another test)."""
-    code = ("import os, sys, threading, time\n"
+    had run ``spin_node`` in-process was ended 20 s later, in the middle of another test).  On the way: what
+    was alive once the node was built is frozen out of the garbage collector's walks (``freeze_startup``)."""
+    code = ("import gc, os, sys, threading, time\n"
             "import rclpy, rclpy.node\n"
             "from persmon_planner.nodes.common import spin_node\n"
+            "print('frozen before', gc.get_freeze_count(), flush=True)\n"
             "def factory():\n"
             "    node = rclpy.node.Node('persmon_watch_probe3')\n"
             "    threading.Timer(0.5, rclpy.try_shutdown).start()\n"
             "    return node\n"
             "print('spin_node', spin_node(factory), flush=True)\n"
+            "print('frozen after', gc.get_freeze_count(), flush=True)\n"
             "time.sleep(4.0)\n"
             "print('still here', flush=True)\n")
     env = {k: v for k, v in os.environ.items() if k != "PERSMON_SUPERVISOR_PID"}
     env["PERSMON_SHUTDOWN_GRACE"] = "1.5"  # (0.3 s: a loaded machine may take that long to get to spin_node's end)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 0 and "spin_node 0" in r.stdout and "still here" in r.stdout, r.stdout + r.stderr
+    frozen = {ln.split()[1]: int(ln.split()[2]) for ln in r.stdout.splitlines() if ln.startswith("frozen")}
+    assert frozen["before"] == 0 and frozen["after"] > 10_000, frozen  # rclpy's and the node's objects, at least
     assert "did not end" not in r.stderr
 
 

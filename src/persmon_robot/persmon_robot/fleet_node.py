@@ -103,7 +103,7 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from persmon_planner.nodes.common import TolerantExecutor, watch_shutdown, watch_supervisor
+    from persmon_planner.nodes.common import TolerantExecutor, freeze_startup, watch_shutdown, watch_supervisor
 
     from .robot_node import RobotNode
 
@@ -131,6 +131,7 @@ def main(args: list[str] | None = None) -> int:
             nodes.append(node)
             executor.add_node(node)
         shared = share_clock(nodes)
+        freeze_startup()
         nodes[0].get_logger().info(f"fleet: {len(nodes)} robot nodes in one process: "
                                    + ", ".join(n.get_fully_qualified_name() for n in nodes)
                                    + f"; one /clock subscription for all ({shared} fewer)")

@@ -414,6 +414,16 @@ class TolerantExecutor(SingleThreadedExecutor):
             return None
 
 
+def freeze_startup() -> None:
+    """Move every object alive once a node is built (modules, classes, the node) out of the garbage collector's
+    reach (``gc.freeze``): they live as long as the process, yet each full collection would walk them all again,
+    and so would the collection at exit.  A node process then costs about 120 CPU ms less (start and end of a
+    node: 531 -> 407 ms, median of 16; bench/README, session 13).  What is made later is collected as before."""
+    import gc
+
+    gc.freeze()
+
+
 def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
               on_shutdown: Callable[[Node], None] | None = None) -> int:
     """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style); started by the
@@ -426,6 +436,7 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     code = 0
     try:
         node = node_factory()
+        freeze_startup()
         rclpy.spin(node, executor=TolerantExecutor(log=node.get_logger().error))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
