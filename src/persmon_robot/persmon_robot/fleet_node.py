@@ -103,7 +103,13 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from persmon_planner.nodes.common import TolerantExecutor, freeze_startup, watch_shutdown, watch_supervisor
+    from persmon_planner.nodes.common import (
+        TolerantExecutor,
+        freeze_startup,
+        light_type_support,
+        watch_shutdown,
+        watch_supervisor,
+    )
 
     from .robot_node import RobotNode
 
@@ -119,6 +125,7 @@ def main(args: list[str] | None = None) -> int:
         members = parse_members(opts.nodes)
     except ValueError as exc:
         p.error(str(exc))
+    light_type_support()
     rclpy.init(args=["persmon-fleet", *ros])
     watch_supervisor()
     finished = watch_shutdown()

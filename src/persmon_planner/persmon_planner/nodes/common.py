@@ -414,6 +414,50 @@ class TolerantExecutor(SingleThreadedExecutor):
             return None
 
 
+def light_type_support() -> None:
+    """Give rclpy the ``import_type_support`` of ``rosidl_generator_py`` without the rest of that package.
+
+    Each message type's first use imports ``rosidl_generator_py`` for that one function, and the package's
+    ``__init__`` also imports its code generator (the IDL parser, the templates): about 80 CPU ms of every node
+    process's start (``import rclpy, rosidl_generator_py``: 188 -> 267 ms, median of 16; bench/README, session
+    13).  This registers the package module with only that function and the package's own ``__path__``, so its
+    submodules import as before, and ``generate_py`` is loaded on first access.  Nothing is done if the package
+    is imported already or is laid out otherwise."""
+    import importlib.util
+    import types
+
+    if "rosidl_generator_py" in sys.modules:
+        return
+    spec = importlib.util.find_spec("rosidl_generator_py")
+    if spec is None or not spec.submodule_search_locations:
+        return
+    pkg_dir = list(spec.submodule_search_locations)
+    if not os.path.isfile(os.path.join(pkg_dir[0], "import_type_support_impl.py")):
+        return
+    pkg = types.ModuleType("rosidl_generator_py")
+    pkg.__path__ = pkg_dir
+    pkg.__file__ = spec.origin
+    pkg.__spec__ = spec
+    pkg.__package__ = "rosidl_generator_py"
+
+    def __getattr__(name: str) -> Any:  # noqa: N807 - PEP 562 module attribute hook
+        if name == "generate_py":
+            from rosidl_generator_py.generate_py_impl import generate_py
+
+            return generate_py
+        raise AttributeError(f"module 'rosidl_generator_py' has no attribute {name!r}")
+
+    pkg.__getattr__ = __getattr__
+    sys.modules["rosidl_generator_py"] = pkg
+    try:
+        from rosidl_generator_py.import_type_support_impl import import_type_support
+    except Exception:  # noqa: BLE001 - fall back to the package as it is
+        del sys.modules["rosidl_generator_py"]
+        return
+    pkg.import_type_support = import_type_support
+    pkg.__all__ = ["import_type_support", "generate_py"]
+
+
 def freeze_startup() -> None:
     """Move every object alive once a node is built (modules, classes, the node) out of the garbage collector's
     reach (``gc.freeze``): they live as long as the process, yet each full collection would walk them all again,
@@ -429,6 +473,7 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style); started by the
     demo, the node also ends when the demo is gone (:func:`watch_supervisor`); a shutdown that hangs ends the
     process after a grace (:func:`watch_shutdown`)."""
+    light_type_support()
     rclpy.init(args=args)
     watch_supervisor()
     finished = watch_shutdown()
