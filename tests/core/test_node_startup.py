@@ -52,3 +52,39 @@ def test_messages_flow_without_the_code_generator_which_still_loads_on_access():
     assert lines["got"] == "['2.5', 'hello']", r.stdout
     assert lines["generator"] == "False False", r.stdout
     assert lines["generate_py"] == "True True", r.stdout
+
+
+SHUTDOWN = r"""
+import threading, time
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from persmon_planner.nodes.common import TolerantExecutor, spin_until_shutdown
+rclpy.init()
+ctx = rclpy.get_default_context()
+node = rclpy.create_node("persmon_shutdown_probe")
+ex = TolerantExecutor()
+ex.add_node(node)
+def cut():
+    time.sleep(0.5)
+    with ctx.handle:  # rcl's shutdown alone: no Python on_shutdown callback, so nothing wakes the executor
+        ctx.handle.shutdown()
+    print("cut", flush=True)
+threading.Thread(target=cut).start()
+t0 = time.monotonic()
+try:
+    spin_until_shutdown(ex, poll=0.5)
+except ExternalShutdownException:  # (spin_node takes it for the shutdown it is)
+    pass
+print("returned after %.2f" % (time.monotonic() - t0), flush=True)
+"""
+
+
+def test_spin_ends_when_the_context_is_shut_down_without_waking_the_executor():
+    """``spin_until_shutdown``: a context shut down at rcl level while the executor waits (rclpy's SIGINT handler
+    can leave it that way, see its docstring) ends the spin within its ``poll``, not at the shutdown watch's
+    grace."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    r = subprocess.run([sys.executable, "-c", SHUTDOWN], capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 0 and "cut" in r.stdout, r.stdout + r.stderr
+    took = float(r.stdout.split("returned after ")[1].split()[0])
+    assert 0.5 <= took < 5.0, r.stdout

@@ -107,6 +107,7 @@ def main(args: list[str] | None = None) -> int:
         TolerantExecutor,
         freeze_startup,
         light_type_support,
+        spin_until_shutdown,
         watch_shutdown,
         watch_supervisor,
     )
@@ -143,7 +144,7 @@ def main(args: list[str] | None = None) -> int:
                                    + ", ".join(n.get_fully_qualified_name() for n in nodes)
                                    + f"; one /clock subscription for all ({shared} fewer)")
         executor.log = nodes[0].get_logger().error
-        executor.spin()
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SystemExit as exc:

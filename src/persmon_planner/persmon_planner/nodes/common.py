@@ -468,6 +468,18 @@ def freeze_startup() -> None:
     gc.freeze()
 
 
+def spin_until_shutdown(executor: SingleThreadedExecutor, poll: float = 1.0) -> None:
+    """``rclpy.spin`` for an executor holding its nodes, except that its wait ends at least every ``poll`` wall s.
+
+    In one CI run a node given SIGINT just after it was up stayed in the executor's wait until the shutdown
+    watch's 20 s grace ended it: its context was shut down, but nothing woke the wait again (rclpy's SIGINT
+    handler wakes executors through a guard condition and shuts the contexts down; an executor that wakes
+    between the two sees a live context and waits again).  A wait bounded by ``poll`` sees the shut-down
+    context within ``poll``; it costs one wake-up a second."""
+    while executor.context.ok() and not executor._is_shutdown:
+        executor.spin_once(timeout_sec=poll)
+
+
 def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
               on_shutdown: Callable[[Node], None] | None = None) -> int:
     """Standard ``main``: init, spin, clean up on Ctrl-C / external shutdown (ros2/demos style); started by the
@@ -480,9 +492,12 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     node = None
     code = 0
     try:
+        executor = TolerantExecutor()
         node = node_factory()
+        executor.log = node.get_logger().error
         freeze_startup()
-        rclpy.spin(node, executor=TolerantExecutor(log=node.get_logger().error))
+        executor.add_node(node)
+        spin_until_shutdown(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
