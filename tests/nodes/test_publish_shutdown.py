@@ -29,7 +29,7 @@ def test_publish_on_a_shut_down_context_is_dropped():
 
 
 def test_spin_node_takes_a_context_shut_down_mid_spin_as_the_shutdown(monkeypatch):
-    """SIGINT can shut the context down between rclpy.spin's ``ok()`` and its next wait set, which then
+    """SIGINT can shut the context down between the spin's ``ok()`` and its next wait set, which then
     raises RCLError "context is not valid" (a monitor's log under load); ``spin_node`` exits 0 on it, and
     still raises an RCLError while the context is fine."""
     import rclpy
@@ -37,17 +37,17 @@ def test_spin_node_takes_a_context_shut_down_mid_spin_as_the_shutdown(monkeypatc
 
     from persmon_planner.nodes import common
 
-    def shut_then_fail(node, executor=None):
+    def shut_then_fail(executor, poll=1.0):
         rclpy.shutdown()
         raise RCLError("failed to initialize wait set: the given context is not valid")
 
-    monkeypatch.setattr(common.rclpy, "spin", shut_then_fail)
+    monkeypatch.setattr(common, "spin_until_shutdown", shut_then_fail)
     assert common.spin_node(lambda: rclpy.create_node("spin_node_probe"), []) == 0
 
-    def fail(node, executor=None):
+    def fail(executor, poll=1.0):
         raise RCLError("something else")
 
-    monkeypatch.setattr(common.rclpy, "spin", fail)
+    monkeypatch.setattr(common, "spin_until_shutdown", fail)
     with pytest.raises(RCLError):
         common.spin_node(lambda: rclpy.create_node("spin_node_probe2"), [])
 
