@@ -472,9 +472,10 @@ def spin_until_shutdown(executor: SingleThreadedExecutor, poll: float = 1.0) -> 
     """``rclpy.spin`` for an executor holding its nodes, except that its wait ends at least every ``poll`` wall s.
 
     In one CI run a node given SIGINT just after it was up stayed in the executor's wait until the shutdown
-    watch's 20 s grace ended it: its context was shut down, but nothing woke the wait again (rclpy's SIGINT
-    handler wakes executors through a guard condition and shuts the contexts down; an executor that wakes
-    between the two sees a live context and waits again).  A wait bounded by ``poll`` sees the shut-down
+    watch's 20 s grace ended it: its context was shut down, but nothing woke the wait again (probably: rclpy's
+    SIGINT handler wakes executors through a guard condition and shuts the contexts down, and an executor that
+    wakes between the two sees a live context and waits again; tests/core/test_node_startup.py shows rclpy's
+    ``spin`` waiting on after a shutdown that wakes nothing).  A wait bounded by ``poll`` sees the shut-down
     context within ``poll``; it costs one wake-up a second."""
     while executor.context.ok() and not executor._is_shutdown:
         executor.spin_once(timeout_sec=poll)
@@ -497,7 +498,10 @@ def spin_node(node_factory: Callable[[], Node], args: list[str] | None = None,
         executor.log = node.get_logger().error
         freeze_startup()
         executor.add_node(node)
-        spin_until_shutdown(executor)
+        try:
+            spin_until_shutdown(executor)
+        finally:
+            executor.remove_node(node)  # (as rclpy.spin does)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
