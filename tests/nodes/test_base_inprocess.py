@@ -140,9 +140,14 @@ def test_noisy_base_early_waits_late_catches_up(ros):
     # the heartbeats report lateness
     beats = ros.listen(topics.STATUS, qos=stream_qos())
     ros.run_clock(960.0, dt=3.0)
-    ros.spin(0.3)
-    alive = [json.loads(b) for b in beats if json.loads(b)["event"] == "alive"]
-    assert alive and all("lateness" in a["data"] and a["data"]["lateness"] >= 0 for a in alive)
+
+    def alive() -> list[dict]:
+        return [json.loads(b) for b in beats if json.loads(b)["event"] == "alive"]
+
+    # a robot beats at most every heartbeat_wall (0.5) wall s: a fast machine ran these 60 sim s in less (and the
+    # new reader may not have been matched yet), so wait for a beat instead of a fixed 0.3 s
+    assert ros.spin_until(lambda: bool(alive()), timeout=10), beats
+    assert all("lateness" in a["data"] and a["data"]["lateness"] >= 0 for a in alive())
 
 
 def test_bad_odometry_far_goal_and_a_silent_base(ros):
