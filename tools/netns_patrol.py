@@ -20,7 +20,8 @@ At ``--cut-at`` (sim s) the root side of robot ``--cut-robot``'s veth goes down;
 was declared lost (DDS liveliness lease) after the cut and the others were re-planned; their
 latencies from the new plan's steady state to the restore meet that plan's prediction; after the
 restore the robot is back and re-planned in; and every visit each robot published reached the
-monitor (received == sent).  Exit code 0 when every check holds, 77 when namespaces are
+monitor (each once in visits.csv, as many as sent; the monitor's received count may be larger by
+the repeats of a replay).  Exit code 0 when every check holds, 77 when namespaces are
 unavailable (the message says why).
 
     sudo .venv/bin/python tools/netns_patrol.py --robots 3 --speed 100 --duration 2200 \\
@@ -36,8 +37,8 @@ token passing, thesis 4.7, Algorithm 6; local moves only unless ``--chain-search
 ring not converged; the robots start it when they get the plan, before the clock runs) the links of the
 ``--cut-robots`` (default the last two) go down *at once* for ``--cut-for`` *wall* s (default 30: DDS's
 leases are wall time), then come back.  Each robot writes its agent's team view after every change (robot
-parameter ``agent_log``).  Checks: every visit each robot published reached the monitor (received == sent
-== rows in visits.csv); both sides of every adopted move hold the same chains (per generation, robot and
+parameter ``agent_log``).  Checks: every visit each robot published reached the monitor (sent == rows in
+visits.csv <= received); both sides of every adopted move hold the same chains (per generation, robot and
 version, every robot's log names one chain; a move k committed is applied by r in the same generation);
 the ring converged after the restore (every robot, the last generation) on identical views that partition
 V; and its team objective f is within ``--tolerance`` (5 %) of a clean run's with the same seeds
@@ -248,7 +249,9 @@ def check(out: Path, inst, cut_robot: int, cut_at: float, restore_at: float) -> 
                     f"observed {rec.get('observed_max_latency')}, predicted {rec.get('predicted_max_latency')}"))
     live = s["liveness"]["robots"]
     counts = {int(r): int(np.sum(np.array([row for row in _robots(out)]) == int(r))) for r in live}
-    ok = all(x["received"] == x["sent"] == counts[int(r)] for r, x in live.items())
+    # each visit once in visits.csv; ``received`` also counts the repeats of a replay the monitor asked for when
+    # the robot came back (docs/reliability.md; one CI run: robot 2 sent 161, received 241, 161 in visits.csv)
+    ok = bool(live) and all(x["sent"] == counts[int(r)] <= x["received"] for r, x in live.items())
     res.append(("every visit published reached the monitor", ok,
                 "; ".join(f"robot {r}: sent {x['sent']}, received {x['received']}, in visits.csv {counts[int(r)]}"
                           for r, x in live.items())))

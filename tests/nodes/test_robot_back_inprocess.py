@@ -47,7 +47,9 @@ def test_lost_robot_back_and_both_replans(ros):
     assert [e["data"]["robot"] for e in lost] == [2], [e["data"] for e in lost]
     # stuck_timeout < lease: found stuck, unless its lease (renewed only by writes between nodes of one
     # process, see liveness_ros.ProgressPublisher) ran out first
-    assert lost[0]["data"]["reason"].startswith(("stuck", "liveliness")) and 105.0 <= lost[0]["time"] <= 115.0, lost
+    # (the clock's steps of 5 from 110 reach 115.00000000000001)
+    assert lost[0]["data"]["reason"].startswith(("stuck", "liveliness")) and 105.0 <= lost[0]["time"] <= 115.0 + 1e-9, \
+        lost
     assert ros.spin_until(lambda: any(Plan.from_json(p).plan_id == 1 for p in plans))
     p1 = next(Plan.from_json(p) for p in plans if Plan.from_json(p).plan_id == 1)
     assert sorted(r.robot for r in p1.robots) == [0, 1]
