@@ -247,14 +247,7 @@ def check(out: Path, inst, cut_robot: int, cut_at: float, restore_at: float) -> 
         res.append(("latencies meet the last plan", rec.get("observed_max_latency") is not None and
                     abs(rec["observed_max_latency"] - rec["predicted_max_latency"]) < 1e-6,
                     f"observed {rec.get('observed_max_latency')}, predicted {rec.get('predicted_max_latency')}"))
-    live = s["liveness"]["robots"]
-    counts = {int(r): int(np.sum(np.array([row for row in _robots(out)]) == int(r))) for r in live}
-    # each visit once in visits.csv; ``received`` also counts the repeats of a replay the monitor asked for when
-    # the robot came back (docs/reliability.md; one CI run: robot 2 sent 161, received 241, 161 in visits.csv)
-    ok = bool(live) and all(x["sent"] == counts[int(r)] <= x["received"] for r, x in live.items())
-    res.append(("every visit published reached the monitor", ok,
-                "; ".join(f"robot {r}: sent {x['sent']}, received {x['received']}, in visits.csv {counts[int(r)]}"
-                          for r, x in live.items())))
+    res.append(visits_reached(out))
     return res
 
 
@@ -419,7 +412,8 @@ def visits_reached(out: Path) -> tuple[str, bool, str]:
     rows = np.array(_robots(out))
     counts = {int(r): int(np.sum(rows == int(r))) for r in live}
     # visits.csv holds each visit once (the record de-duplicates); the monitor's ``received`` also counts the
-    # repeats a replay after a cut link brings (docs/reliability.md), so it may exceed ``sent``
+    # repeats a replay after a cut link brings (docs/reliability.md), so it may exceed ``sent`` (one cut-link CI
+    # run: robot 2 sent 161, received 241, 161 in visits.csv)
     ok = bool(live) and all(x["sent"] == counts[int(r)] <= x["received"] for r, x in live.items())
     return ("every visit published reached the monitor", ok,
             "; ".join(f"robot {r}: sent {x['sent']}, received {x['received']}, in visits.csv {counts[int(r)]}"
