@@ -155,7 +155,8 @@ def test_robot_stepping_on_the_clock_answers_a_jump_before_its_timer(ros, tmp_pa
 def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     """``patrol_nodes``: ideal-motion walk robots step on the clock, lockstep or free (two /clock
     subscriptions each: rclpy's time source and their own), so the clock waits for one more per robot;
-    Markov robots and robots driving bases keep one."""
+    Markov robots and robots driving bases on a free clock keep one.  On a lockstep clock kinematic bases and
+    their robots both step on it (one more each), and the monitor reports progress as soon as it moves."""
     from persmon_planner.scenario import patrol_nodes
 
     lock = patrol_nodes(robots=3, pace="lockstep", window=1000.0, viz=False)
@@ -167,7 +168,17 @@ def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     assert all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25 for s in free if s.executable == "robot")
     assert next(s for s in free if s.executable == "clock").parameters["wait_for"] == len(free) - 1 + 3
     base = patrol_nodes(robots=3, viz=False, motion="base")
-    assert not any(s.parameters.get("step_on_clock") for s in base if s.executable == "robot")
+    assert not any(s.parameters.get("step_on_clock") for s in base if s.executable in ("robot", "base_sim"))
+    assert next(s for s in base if s.executable == "clock").parameters["wait_for"] == len(base) - 1
+    assert "progress_period" not in next(s for s in base if s.executable == "monitor").parameters
+    base_lock = patrol_nodes(robots=3, viz=False, motion="base", pace="lockstep", window=5.0)
+    stepping = [s for s in base_lock if s.executable in ("robot", "base_sim")]
+    assert len(stepping) == 6 and all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25
+                                      for s in stepping)
+    assert next(s for s in base_lock if s.executable == "clock").parameters["wait_for"] == len(base_lock) - 1 + 6
+    assert next(s for s in base_lock if s.executable == "monitor").parameters["progress_period"] == 0.0
+    base_markov = patrol_nodes(robots=3, kind="markov", viz=False, motion="base", pace="lockstep")
+    assert not any(s.parameters.get("step_on_clock") for s in base_markov)
     markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)
     assert not any(s.parameters.get("step_on_clock") for s in markov if s.executable == "robot")
     # /clock rates (scenario.py): walks 25 Hz lockstep and 10 free; Markov teams 50 and 20

@@ -138,6 +138,10 @@ def patrol_nodes(
     # and the step together; their timer only retries and beats): a lockstep clock waits for their progress,
     # and on a free clock it halves their wake-ups (20 + 20 a wall s before)
     step_on_clock = kind in ("walks", "reactive") and not base
+    # on a lockstep clock, kinematic bases and their walk or reactive robots step on it too: the base sends
+    # odometry at each /clock jump and the robot reports its progress at each odometry message, so the clock
+    # waits for a chain of messages, not for three timers in turn (the risk test's plain run: bench/README)
+    base_step = base and not irsim and pace == "lockstep" and kind in ("walks", "reactive")
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
@@ -153,7 +157,8 @@ def patrol_nodes(
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, world, every robot (and its base), estimator, viz and recorder listen to /clock
                   # (a robot stepping on the clock subscribes to /clock twice: rclpy's time source and its own)
-                  "wait_for": robots * ((2 if base and not irsim else 1) + int(step_on_clock)) + (1 if irsim else 0)
+                  "wait_for": robots * (1 + int(step_on_clock or base_step))
+                  + (robots * (1 + int(base_step)) if base and not irsim else 0) + (1 if irsim else 0)
                   + 3 + len(extra),
                   "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
         NodeSpec("persmon_planner", "planner", "persmon-planner", "persmon_planner",
@@ -166,6 +171,8 @@ def patrol_nodes(
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
                   "stop_at": float(stop_at),
                   "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
+                  # a lockstep clock waits for the monitor's progress too: sent as soon as it moves
+                  **({"progress_period": 0.0} if pace == "lockstep" else {}),
                   # a lockstep clock at full speed waits for the monitor: files less often
                   "write_period": 5.0 if pace == "lockstep" else 1.0,
                   # a free clock does not wait for the monitor's progress: it steps 10 times a wall s, not 50
@@ -181,6 +188,8 @@ def patrol_nodes(
                                   "rejoin": True}
         if base:
             params.update(motion="base", initial_pose=True)
+            if base_step:  # the timer only retries and beats
+                params.update(step_on_clock=True, tick=LOCKSTEP_TICK)
         elif kind in ("walks", "reactive"):  # (Markov robots keep their default step: token passing runs on it)
             params["tick"] = float(robot_tick)
             if step_on_clock:  # step when the clock jumps; the timer only retries and beats
@@ -197,7 +206,8 @@ def patrol_nodes(
         ns = f"robot_{k}" if base else ""
         nodes.append(NodeSpec("persmon_robot", "robot", "persmon-robot", f"persmon_robot_{k}", params, ns))
         if base and not irsim:
-            bp = {"robot_id": k, "seed": int(seed) * 100 + k, "engine": "kinematic", **(base_params or {})}
+            bp = {"robot_id": k, "seed": int(seed) * 100 + k, "engine": "kinematic",
+                  **({"step_on_clock": True, "tick": LOCKSTEP_TICK} if base_step else {}), **(base_params or {})}
             nodes.append(NodeSpec("persmon_robot", "base_sim", "persmon-base-sim", f"persmon_base_sim_{k}", bp, ns))
     if irsim:  # robots block each other only in one world: one process serves /robot_0 .. /robot_<n-1>
         bp = {"seed": int(seed) * 100, **(base_params or {}), "robots": int(robots)}

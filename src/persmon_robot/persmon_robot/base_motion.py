@@ -77,7 +77,7 @@ class BaseMotion:
             raise ValueError(f"goal_stamp: 'departure' or 'now', got {self.goal_stamp!r}")
         self.goal_pub = node.create_publisher(PoseStamped, f"{self.ns}/goal_pose", 10)
         self.init_pub = node.create_publisher(PoseWithCovarianceStamped, f"{self.ns}/initialpose", 10)
-        self.odom_sub = node.create_subscription(Odometry, f"{self.ns}/odom", self.on_odom, 50)
+        self.odom_sub = node.create_subscription(Odometry, f"{self.ns}/odom", self.on_odom_message, 50)
         self.keeper: ScheduleKeeper | None = None
         self.xy: np.ndarray | None = None
         self.pose: tuple[float, float, float] | None = None  # (t, x, y) of the last good odometry
@@ -150,6 +150,15 @@ class BaseMotion:
     def status(self, event: str, t: float, **data: Any) -> None:
         publish_json(self.node, self.node.status_pub, Status(event=event, time=max(0.0, t),
                                                              data={"robot": self.node.robot_id, **data}))
+
+    def on_odom_message(self, msg: Odometry) -> None:
+        """:meth:`on_odom`; a robot stepping on the clock (lockstep) then reports its progress at once: it moves
+        with the odometry, and the clock waits for it."""
+        self.on_odom(msg)
+        node = self.node
+        if getattr(node, "step_on_clock", False):
+            node.flush()
+            node.report_progress(max(now_s(node), node.clock_seen))
 
     def on_odom(self, msg: Odometry) -> None:
         """Validate, then let the keeper see the pose (arrival at its stamp)."""

@@ -17,7 +17,9 @@ time).  ``engine:=kinematic`` is the noise model of ``persmon_planner.latency.ro
 Vertex positions: ``persmon_robot.schedule.vertex_positions`` (the robot node uses the same).  A
 base at rest since before a goal's stamp starts at the stamp (the robot node stamps a goal with
 the departure it decided, which at high simulation speed can be a tick in the past); otherwise at
-once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival.
+once.  Odometry goes out every ``tick`` wall s and at the exact moment of each arrival; with
+``step_on_clock`` (kinematic engine, for a lockstep clock) also at every /clock message that moves time, so
+the robot's progress, which waits for the odometry, does not wait for this node's next tick.
 
 A goal or an initial pose that comes before the instance (the latched topics are not ordered with each
 other, nor with the robot's topics) waits for it: on a Euclidean length instead of the graph's, or
@@ -51,6 +53,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from persmon_msgs_json import Instance as InstanceMsg
@@ -114,7 +117,7 @@ class BaseSimNode(DescribedNode):
     """Parameters: ``robot_id`` and ``namespace`` (default: own namespace, else ``/robot_<k>``),
     ``engine`` (kinematic), ``max_speed`` (length units per sim s; the plan's timeline is at 1),
     ``speed_cv``, ``stop_rate``, ``stop_mean``, ``seed``, ``tick`` (wall s), ``goal_margin``,
-    ``start_vertex`` (id where the base starts before any ``initialpose``; default the first);
+    ``start_vertex`` (id where the base starts before any ``initialpose``; default the first), ``step_on_clock``;
     with ``engine:=irsim`` also ``robots`` and the ``irsim_*`` parameters of ``irsim_fleet``."""
 
     PARAM_DOCS = "base_sim"
@@ -170,6 +173,14 @@ class BaseSimNode(DescribedNode):
             self.create_subscription(PoseWithCovarianceStamped, f"{self.ns}/initialpose", self.on_initial_pose, 10)
         subscribe_json(self, InstanceMsg, topics.INSTANCE, self.on_instance, latched_qos())
         self.timer = self.create_timer(tick, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.clock_step_sub = None
+        if bool(self.declare_parameter("step_on_clock", False).value) and self.fleet is None:
+            self.clock_step_sub = self.create_subscription(ClockMsg, topics.CLOCK, self.on_clock, 10)
+
+    def on_clock(self, msg: ClockMsg) -> None:
+        """``step_on_clock``: odometry at the time the message carries (the node's own clock, set by rclpy's
+        time source from the same message, may not have seen it yet)."""
+        self.advance(stamp_s(msg.clock))
 
     # ------------------------------------------------------------------ world
     def on_instance(self, msg: InstanceMsg) -> None:
@@ -274,7 +285,7 @@ class BaseSimNode(DescribedNode):
         if self.inst is None:  # its nominal length needs the graph: start it when the instance comes
             self.pending_goal = msg  # (its stamp back-dates the start, so nothing is lost)
             return
-        t = now_s(self)
+        t = max(now_s(self), self.last_pub)  # stepping on /clock, the odometry sent may be ahead of the node's clock
         p = msg.pose.position
         why = self.goal_problem(msg)
         if why:
@@ -300,7 +311,10 @@ class BaseSimNode(DescribedNode):
         if np.hypot(*(goal - self.pos)) > 0:
             self.heading = math.atan2(goal[1] - self.pos[1], goal[0] - self.pos[0])
         self.goals += 1
-        self.advance(t)  # a back-dated move may be over already: report the arrival without waiting a tick
+        # a back-dated move may be over already: report the arrival without waiting a tick; one begun before
+        # the latest odometry sent has moved the base since: its pose at that stamp again (at a stopped clock,
+        # t = stop_at, nothing else would show the robot its base underway, and its visits known to t)
+        self.advance(t, moved=start < t)
 
     def _moving(self, length: float) -> tuple[float, list[tuple[float, float]]]:
         """Moving time of a nominal ``length`` (X log-normal) and its halts (the robustness noise model,
@@ -327,11 +341,12 @@ class BaseSimNode(DescribedNode):
             return
         self.advance(now_s(self))
 
-    def advance(self, t: float) -> None:
+    def advance(self, t: float, moved: bool = False) -> None:
         """Publish odometry at ``t`` (and at the exact arrival, if the move ended since the last report), only
-        when ``t`` is past the last one sent: the timer runs at 50 Hz and a lockstep clock at 49x moved about 10
-        times a wall s, so a moving base sent each pose about 5 times (its robot, the clock and the monitor
-        woke for each; a lockstep 1200 sim s run with 2 bases: 30.2 CPU s before)."""
+        when ``t`` is past the last one sent (or ``moved``: a back-dated goal changed the pose at ``t``): the
+        timer runs at 50 Hz and a lockstep clock at 49x moved about 10 times a wall s, so a moving base sent
+        each pose about 5 times (its robot, the clock and the monitor woke for each; a lockstep 1200 sim s run
+        with 2 bases: 30.2 CPU s before)."""
         tr = self.trav
         if tr is not None:
             if t >= tr.t_end:  # arrived since the last tick: odometry at the exact moment, then rest
@@ -340,7 +355,7 @@ class BaseSimNode(DescribedNode):
                 self.pos, self.rest_since, self.trav = tr.p1.copy(), tr.t_end, None
                 self.at_vertex = self.goal_vertex
             else:
-                if t > self.last_pub:  # a stamp already sent says nothing new (moving, the pose is a function of t)
+                if t > self.last_pub or moved:  # a stamp sent says nothing new (the pose is a function of t)
                     self.publish_odom(t, tr.position(t), tr.speed(t))
                 return
         if t > self.last_pub:

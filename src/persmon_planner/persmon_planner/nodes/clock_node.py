@@ -3,7 +3,11 @@
 With ``pace:=lockstep`` it never runs more than ``window`` simulated seconds ahead of the
 progress the robots and the monitor report (``/persmon/progress/<name>``, see
 ``liveness_ros``), so a speed the machine cannot keep up with slows the clock down instead of
-making the nodes fall behind.  ``speed:=0`` (lockstep only) is "as fast as possible".
+making the nodes fall behind.  ``speed:=0`` (lockstep only) is "as fast as possible": the clock then
+also steps by a whole window as soon as a progress report shows every reporter at the time it sent, not
+only on its timer, so time moves
+as fast as the chain clock -> nodes -> progress -> clock goes round instead of once or twice per ``rate``
+tick (a step on every report would cut the window into small steps, each of which wakes every node).
 """
 
 from __future__ import annotations
@@ -126,6 +130,10 @@ class ClockNode(DescribedNode):
     def on_progress(self, rep: Reporter, st: Status) -> None:
         if rep.progress is None or st.time > rep.progress:
             rep.progress, rep.wall = st.time, time.monotonic()
+            if self.speed == 0 and self.pace == "lockstep" and self.started and not self.done and \
+                    lockstep_target(self.t, self.reporters, self.window, rep.wall, self.stall_timeout) >= \
+                    self.t + self.window:
+                self.tick()  # as fast as possible: a whole window's step once every reporter has reached now
 
     def heard(self) -> int:
         return sum(p.progress is not None and p.alive is not False for p in self.reporters.values())

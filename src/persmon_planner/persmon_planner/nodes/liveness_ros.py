@@ -24,7 +24,7 @@ from std_msgs.msg import String
 from persmon_msgs_json import Status, topics
 
 from ..liveness import Debouncer, LivenessWatch
-from .common import subscribe_json, wrap_for
+from .common import now_s, subscribe_json, wrap_for
 
 DEFAULT_LEASE = 2.0
 
@@ -79,17 +79,20 @@ class MonitorLiveness:
     events and visits; lost / back / behind as status events; re-plans debounced (``Debouncer``).
 
     ``monitor`` provides ``emit(event, now, **data)``, ``replan`` (bool), ``replan_delay`` (sim s)
-    and a logger."""
+    and a logger.  ``progress_period``: wall s between the monitor's own progress reports, sent on its
+    tick; 0 (a lockstep clock) reports also as soon as a robot's progress or visit moves what it holds, so
+    the clock does not wait for the monitor's next tick to step."""
 
     def __init__(self, monitor: Node, *, lease: float, stuck_timeout: float, join_timeout: float,
-                 timeout: float, window: float, expected_lag: float = 0.0) -> None:
+                 timeout: float, window: float, expected_lag: float = 0.0, progress_period: float = 0.05) -> None:
         self.node = monitor
         self.lease = lease
         self.watch = LivenessWatch(stuck_timeout=stuck_timeout, join_timeout=join_timeout, timeout=timeout,
                                    expected_lag=expected_lag)
         self.debounce = Debouncer(window=window)
         self.subs: dict[int, Any] = {}
-        self.own = ProgressPublisher(monitor, "monitor", lease)
+        self.own = ProgressPublisher(monitor, "monitor", lease, period=progress_period)
+        self.eager = progress_period <= 0
         self.behind = 0  # episodes of a robot lagging by more than its limit
         self.still: tuple[float, float] = (-1.0, 0.0)  # (sim time, wall time it was first seen)
         self.settled_at: float | None = None
@@ -110,6 +113,8 @@ class MonitorLiveness:
         if not isinstance(sent, int) or not isinstance(complete, (int, float)):
             raise ValueError(f"progress of robot {r}: data.sent must be an int and data.complete a number")
         self.watch.on_progress(r, st.time, sent, time.monotonic(), float(complete))
+        if self.eager:
+            self.report()
 
     def set_plan(self, gaps: dict[int, float], now: float) -> None:
         self.follow(gaps)
@@ -120,10 +125,16 @@ class MonitorLiveness:
         if robot not in self.subs:
             self.follow([robot])
         self.watch.on_visit(robot, arrive, depart, time.monotonic(), count)
+        if self.eager:
+            self.report()
+
+    def report(self, now: float | None = None) -> None:
+        """The monitor's progress: the time up to which it holds every live robot's visits (at most now)."""
+        self.own.publish(min(now_s(self.node) if now is None else now, self.watch.held_until()))
 
     def tick(self, now: float) -> None:
         wall = time.monotonic()
-        self.own.publish(min(now, self.watch.held_until()))  # the monitor's progress: visits held
+        self.report(now)
         log = self.node.get_logger()
         changed = False
         for kind, r, t, why in self.watch.check(now, wall):
@@ -168,10 +179,11 @@ class MonitorLiveness:
 
 def monitor_liveness(node: Node) -> MonitorLiveness:
     """The monitor's MonitorLiveness from its parameters ``lease``, ``stuck_timeout``, ``join_timeout``,
-    ``loss_timeout``, ``replan_window`` and ``expected_lag`` (declared here)."""
+    ``loss_timeout``, ``replan_window``, ``expected_lag`` and ``progress_period`` (declared here)."""
     def p(name: str, default: float) -> float:
         return float(node.declare_parameter(name, default).value)
 
     return MonitorLiveness(node, lease=p("lease", DEFAULT_LEASE), stuck_timeout=p("stuck_timeout", 10.0),
                            join_timeout=p("join_timeout", 30.0), timeout=p("loss_timeout", 0.0),
-                           window=p("replan_window", 1.0), expected_lag=p("expected_lag", 0.0))
+                           window=p("replan_window", 1.0), expected_lag=p("expected_lag", 0.0),
+                           progress_period=p("progress_period", 0.05))

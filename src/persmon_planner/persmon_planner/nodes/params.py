@@ -59,6 +59,8 @@ PARAMETERS: dict[str, str] = {
     "loss_timeout": "sim s without a visit before a robot is lost (0 = from its plan: 2 g + D + 5)",
     "replan_window": "wall s over which loss and return events are debounced into one re-plan",
     "expected_lag": "sim s a robot may lag behind the monitor before it is reported behind",
+    "progress_period": "wall s between the monitor's progress reports (0 = also whenever a robot's progress or "
+                       "visit moves it, for a lockstep clock)",
     "interference_distance": "two robots closer than this (in the instance's x, y units) interfere, once per encounter",
     "interference_dt": "sim s between snapshots of robot positions for interferences "
                        "(0 = a quarter of the time to cover the distance)",
@@ -106,7 +108,8 @@ PARAMETERS: dict[str, str] = {
     "motion": "ideal (position a function of time) or base (drive a base via goal_pose / odom)",
     "visit_batch": "visits sent in one message at most",
     "outbox_limit": "visits held while no monitor is matched",
-    "step_on_clock": "step on every /clock jump (lockstep) instead of the tick timer only",
+    "step_on_clock": "step on every /clock jump (lockstep) instead of the tick timer only (a base-driving robot "
+                     "also reports progress on each odometry message)",
     "visit_readers": "visit readers to be matched before visits are sent",
     "comm_loss": "probability that this robot drops a message from another robot (strategy messages, heartbeats, "
                  "tokens; not visits to the monitor)",
