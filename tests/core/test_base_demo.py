@@ -48,7 +48,7 @@ def test_base_demo_runs_end_to_end(tmp_path):
 def _violations(out: Path, *extra: str) -> tuple[int, int]:
     exe = Path(sys.executable).parent / "persmon"
     p = subprocess.run([str(exe), "demo", "--motion", "base", "--speed-cv", "0.2", "--duration", "1200",
-                        "--speed", "120", "--pace", "lockstep", "--window", "5", "--no-plot", "--out", str(out),
+                        "--speed", "max", "--pace", "lockstep", "--window", "5", "--no-plot", "--out", str(out),
                         "--timeout", "240", *extra],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout + p.stderr
@@ -68,8 +68,10 @@ def test_risk_plan_has_fewer_violations_on_the_same_noisy_bases(tmp_path):
     monitor dropped its robot from the plan; robots now report progress from their base's
     odometry, tests/core/test_schedule_keeper_liveness.py.)  The clock is lockstep (window 5 sim s):
     a robot waiting for its base's late odometry holds time back instead of falling behind, so neither
-    run depends on how loaded the machine is (the base reports each arrival at its exact time), nor on the
-    speed: 60x and 120x both gave 7 of 213 and 0 of 137 (71 and 53 wall s)."""
+    run depends on how loaded the machine is (the base reports each arrival at its exact time), nor much on the
+    speed: 60x and 120x both gave 7 of 213 and 0 of 137 (71 and 53 wall s); since the bases and robots step on
+    the lockstep clock, 120x and full speed both gave 8 of 213 (the plain run: 15.9 and 10.4 wall s, 11.5 and
+    11.3 CPU s, against 27.5 and 19.0 at 120x before)."""
     plain, n_plain = _violations(tmp_path / "plain")
     risk, n_risk = _violations(tmp_path / "risk", "--risk", "0.05")
     print(f"exact-travel plan: {plain} of {n_plain} gaps over r(v); --risk 0.05: {risk} of {n_risk}")
