@@ -171,12 +171,16 @@ def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     assert not any(s.parameters.get("step_on_clock") for s in base if s.executable in ("robot", "base_sim"))
     assert next(s for s in base if s.executable == "clock").parameters["wait_for"] == len(base) - 1
     assert "progress_period" not in next(s for s in base if s.executable == "monitor").parameters
-    base_lock = patrol_nodes(robots=3, viz=False, motion="base", pace="lockstep", window=5.0)
+    base_lock = patrol_nodes(robots=3, viz=False, motion="base", pace="lockstep", window=5.0, speed=0.0)
     stepping = [s for s in base_lock if s.executable in ("robot", "base_sim")]
     assert len(stepping) == 6 and all(s.parameters["step_on_clock"] and s.parameters["tick"] == 0.25
                                       for s in stepping)
     assert next(s for s in base_lock if s.executable == "clock").parameters["wait_for"] == len(base_lock) - 1 + 6
-    assert next(s for s in base_lock if s.executable == "monitor").parameters["progress_period"] == 0.0
+    # at full speed the monitor reports as its input moves it and ticks as on a free clock; at a capped speed
+    # (the clock steps on its timer only) it ticks at its default 50 Hz and reports on the tick
+    mon = next(s for s in base_lock if s.executable == "monitor").parameters
+    assert mon["progress_period"] == 0.0 and mon["tick"] == 0.1
+    assert not {"progress_period", "tick"} & set(next(s for s in lock if s.executable == "monitor").parameters)
     base_markov = patrol_nodes(robots=3, kind="markov", viz=False, motion="base", pace="lockstep")
     assert not any(s.parameters.get("step_on_clock") for s in base_markov)
     markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)

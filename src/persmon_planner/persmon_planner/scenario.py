@@ -171,8 +171,9 @@ def patrol_nodes(
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
                   "stop_at": float(stop_at),
                   "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
-                  # a lockstep clock waits for the monitor's progress too: sent as soon as it moves
-                  **({"progress_period": 0.0} if pace == "lockstep" else {}),
+                  # a lockstep clock at full speed steps as soon as the monitor's progress (sent as soon as it
+                  # moves) and the robots' allow: the monitor's timer only checks and reports, as on a free clock
+                  **({"progress_period": 0.0, "tick": MONITOR_FREE_TICK} if pace == "lockstep" and speed == 0 else {}),
                   # a lockstep clock at full speed waits for the monitor: files less often
                   "write_period": 5.0 if pace == "lockstep" else 1.0,
                   # a free clock does not wait for the monitor's progress: it steps 10 times a wall s, not 50

@@ -129,8 +129,15 @@ class MonitorLiveness:
             self.report()
 
     def report(self, now: float | None = None) -> None:
-        """The monitor's progress: the time up to which it holds every live robot's visits (at most now)."""
-        self.own.publish(min(now_s(self.node) if now is None else now, self.watch.held_until()))
+        """The monitor's progress: the time up to which it holds every live robot's visits, at most ``now`` on
+        its tick.  Reported on a robot's input (``now`` None) it is that time alone, with no live robot the
+        monitor's own: every robot's progress, and with it what the monitor holds, is at most the clock's
+        time, and the monitor's own clock may not have seen the /clock message the robots answered yet (its
+        timer would then be what moved the lockstep clock on)."""
+        held = self.watch.held_until()
+        if now is None:
+            now = held if math.isfinite(held) else now_s(self.node)
+        self.own.publish(min(now, held))
 
     def tick(self, now: float) -> None:
         wall = time.monotonic()
