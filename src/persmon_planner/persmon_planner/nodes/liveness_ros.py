@@ -40,17 +40,25 @@ def progress_qos(lease: float = DEFAULT_LEASE):
 
 
 class ProgressPublisher:
-    """Publishes ``progress`` on ``/persmon/progress/<name>`` when the processed time advances, at most
-    every ``period`` wall s (each message costs every reader an executor round), and at least every
-    ``lease / 3`` wall s while it is called, advance or not: between nodes of one process (one DDS
-    participant) Fast DDS renews an AUTOMATIC writer's liveliness only when it writes, so a clock
-    standing still for a lease would otherwise look like the death of every node in it."""
+    """Publishes ``progress`` on ``/persmon/progress/<name>`` when the processed time advances or its data
+    (a robot's ``sent`` and ``complete``) change, at most every ``period`` wall s (each message costs every
+    reader an executor round), and at least every ``lease / 3`` wall s while it is called, advance or not:
+    between nodes of one process (one DDS participant) Fast DDS renews an AUTOMATIC writer's liveliness only
+    when it writes, so a clock standing still for a lease would otherwise look like the death of every node
+    in it.
+
+    Data that change at a time standing still go out too: the topic is TRANSIENT_LOCAL, so a reader matched
+    late (a monitor discovering a restarted robot) gets the newest report, and a report saying ``sent=0``
+    after the visits it had already received made the monitor count the restarted robot's first visits twice
+    out of its live count: it waited for 15 visits that had come, and held a lockstep clock to a crawl (seen
+    once in the chaos test, the robot killed and respawned with its clock standing still)."""
 
     def __init__(self, node: Node, name: str, lease: float = DEFAULT_LEASE, period: float = 0.05) -> None:
         self.node = node
         self.topic = topics.progress_topic(name)
         self.pub = node.create_publisher(String, self.topic, progress_qos(lease))
         self.last = -float("inf")
+        self.last_data: dict[str, Any] | None = None
         self.period = period
         self.wall = -float("inf")
         self.keepalive = lease / 3.0
@@ -59,9 +67,11 @@ class ProgressPublisher:
         if not math.isfinite(t):  # nothing processed yet (e.g. the monitor holding no visit of a robot)
             return
         wall = time.monotonic()
-        if (t > self.last and wall - self.wall >= self.period) or wall - self.wall >= self.keepalive:
-            self.last, self.wall = max(t, self.last), wall
-            self.pub.publish(wrap_for(self.node, self.topic, Status(event="progress", time=t, data=data)))
+        news = t > self.last or data != self.last_data
+        if (news and wall - self.wall >= self.period) or wall - self.wall >= self.keepalive:
+            self.last, self.last_data, self.wall = max(t, self.last), data, wall
+            self.pub.publish(wrap_for(self.node, self.topic, Status(event="progress", time=max(t, self.last),
+                                                                     data=data)))
 
 
 def subscribe_progress(node: Node, name: str, on_progress: Callable[[Status], None],
