@@ -39,7 +39,7 @@ def test_extra_visits_explained_by_a_kill_just_after_them():
 
 
 @pytest.mark.heavy(80)
-@pytest.mark.timeout(900)
+@pytest.mark.timeout(500)
 def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_path):
     """Simulated time goes on while a victim respawns (that outage is the point: visits made while the monitor is
     down must reach it), and a respawn costs wall seconds, so how many kills fit depends on the machine: 4 in
@@ -50,9 +50,11 @@ def test_chaos_every_published_visit_recorded_once_and_latencies_recomputed(tmp_
     was 20,000: 164 CPU s here, most of the suite's longest test) still fits the third kill when each of the
     first two respawns takes up to 4400 sim s (22 wall s at 200x).  ``settle`` 10: the end waits for a
     "caught up" that a resumed monitor's visit count does not reach (run_chaos's docstring; it cost 90 wall s
-    a run); the visits themselves are compared once every node has stopped."""
+    a run); the visits themselves are compared once every node has stopped.  Its own timeout is 400 wall s
+    (it takes 70-120): once in CI it hung at 2.5 sim s a wall s (a stale progress report, the likely cause,
+    fixed in 85eae73), and its former 800 s took most of CI's 20 minutes."""
     tool = load_tool()
-    res = tool.run_chaos(tmp_path / "chaos", duration=12_000.0, robots=4, speed=200.0, seed=10, timeout=800.0,
+    res = tool.run_chaos(tmp_path / "chaos", duration=12_000.0, robots=4, speed=200.0, seed=10, timeout=400.0,
                          quiet=True, settle=10.0)
     kinds = [k["node"].split("_")[1] for k in res["kills"]]
     assert len(res["kills"]) >= 3 and len(res["restarts"]) >= len(res["kills"]), res["kills"]

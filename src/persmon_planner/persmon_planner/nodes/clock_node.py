@@ -5,9 +5,9 @@ progress the robots and the monitor report (``/persmon/progress/<name>``, see
 ``liveness_ros``), so a speed the machine cannot keep up with slows the clock down instead of
 making the nodes fall behind.  ``speed:=0`` (lockstep only) is "as fast as possible": the clock then
 also steps by a whole window as soon as a progress report shows every reporter at the time it sent, not
-only on its timer, so time moves
-as fast as the chain clock -> nodes -> progress -> clock goes round instead of once or twice per ``rate``
-tick (a step on every report would cut the window into small steps, each of which wakes every node).
+only on its timer, so time moves as fast as the chain clock -> nodes -> progress -> clock goes round
+instead of once or twice per ``rate`` tick (a step on every report would cut the window into small steps,
+each of which wakes every node).
 """
 
 from __future__ import annotations
