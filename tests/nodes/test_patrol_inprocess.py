@@ -181,6 +181,11 @@ def test_lockstep_scenario_counts_every_clock_subscription_it_waits_for():
     mon = next(s for s in base_lock if s.executable == "monitor").parameters
     assert mon["progress_period"] == 0.0 and mon["tick"] == 0.1
     assert not {"progress_period", "tick"} & set(next(s for s in lock if s.executable == "monitor").parameters)
+    # one ir-sim world for every robot steps on its own timer; its robots step on the clock and the odometry
+    irs = patrol_nodes(robots=3, viz=False, motion="base", pace="lockstep", base_params={"engine": "irsim"})
+    assert all(s.parameters["step_on_clock"] for s in irs if s.executable == "robot")
+    assert not next(s for s in irs if s.executable == "base_sim").parameters.get("step_on_clock")
+    assert next(s for s in irs if s.executable == "clock").parameters["wait_for"] == len(irs) - 1 + 3
     base_markov = patrol_nodes(robots=3, kind="markov", viz=False, motion="base", pace="lockstep")
     assert not any(s.parameters.get("step_on_clock") for s in base_markov)
     markov = patrol_nodes(robots=3, kind="markov", pace="lockstep", viz=False)

@@ -138,10 +138,12 @@ def patrol_nodes(
     # and the step together; their timer only retries and beats): a lockstep clock waits for their progress,
     # and on a free clock it halves their wake-ups (20 + 20 a wall s before)
     step_on_clock = kind in ("walks", "reactive") and not base
-    # on a lockstep clock, kinematic bases and their walk or reactive robots step on it too: the base sends
-    # odometry at each /clock jump and the robot reports its progress at each odometry message, so the clock
-    # waits for a chain of messages, not for three timers in turn (the risk test's plain run: bench/README)
-    base_step = base and not irsim and pace == "lockstep" and kind in ("walks", "reactive")
+    # on a lockstep clock, walk or reactive robots driving bases and kinematic bases step on it too: the base
+    # sends odometry at each /clock jump and the robot reports its progress at each odometry message, so the
+    # clock waits for a chain of messages, not for three timers in turn (bench/README, session 14: the risk
+    # test's plain run 27.5 -> 10.4 wall s; the ir-sim hcr demo 61.8 -> 12.0, its world on its own timer)
+    robot_base_step = base and pace == "lockstep" and kind in ("walks", "reactive")
+    base_step = robot_base_step and not irsim
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
@@ -157,7 +159,7 @@ def patrol_nodes(
                  {"speed": float(speed), "rate": float(rate), "stop_at": float(stop_at),
                   # planner, monitor, world, every robot (and its base), estimator, viz and recorder listen to /clock
                   # (a robot stepping on the clock subscribes to /clock twice: rclpy's time source and its own)
-                  "wait_for": robots * (1 + int(step_on_clock or base_step))
+                  "wait_for": robots * (1 + int(step_on_clock or robot_base_step))
                   + (robots * (1 + int(base_step)) if base and not irsim else 0) + (1 if irsim else 0)
                   + 3 + len(extra),
                   "pace": pace, "window": float(window), "participants": robots + 1}),  # they report progress
@@ -189,7 +191,7 @@ def patrol_nodes(
                                   "rejoin": True}
         if base:
             params.update(motion="base", initial_pose=True)
-            if base_step:  # the timer only retries and beats
+            if robot_base_step:  # the timer only retries and beats
                 params.update(step_on_clock=True, tick=LOCKSTEP_TICK)
         elif kind in ("walks", "reactive"):  # (Markov robots keep their default step: token passing runs on it)
             params["tick"] = float(robot_tick)
