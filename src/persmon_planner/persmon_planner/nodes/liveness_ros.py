@@ -48,10 +48,10 @@ class ProgressPublisher:
     in it.
 
     Data that change at a time standing still go out too: the topic is TRANSIENT_LOCAL, so a reader matched
-    late (a monitor discovering a restarted robot) gets the newest report, and a report saying ``sent=0``
-    after the visits it had already received made the monitor count the restarted robot's first visits twice
-    out of its live count: it waited for 15 visits that had come, and held a lockstep clock to a crawl (seen
-    once in the chaos test, the robot killed and respawned with its clock standing still)."""
+    late (a monitor discovering a restarted robot) gets the newest report; one saying ``sent=0``, delivered
+    after the 15 visits the robot had sent since, left them out of the monitor's live count, so it waited for
+    15 visits it had and held a lockstep clock to a crawl (the likely cause of one hang of the chaos test: a
+    robot killed and respawned while time stood still)."""
 
     def __init__(self, node: Node, name: str, lease: float = DEFAULT_LEASE, period: float = 0.05) -> None:
         self.node = node
@@ -70,8 +70,7 @@ class ProgressPublisher:
         news = t > self.last or data != self.last_data
         if (news and wall - self.wall >= self.period) or wall - self.wall >= self.keepalive:
             self.last, self.last_data, self.wall = max(t, self.last), data, wall
-            self.pub.publish(wrap_for(self.node, self.topic, Status(event="progress", time=max(t, self.last),
-                                                                     data=data)))
+            self.pub.publish(wrap_for(self.node, self.topic, Status(event="progress", time=self.last, data=data)))
 
 
 def subscribe_progress(node: Node, name: str, on_progress: Callable[[Status], None],
@@ -90,8 +89,8 @@ class MonitorLiveness:
 
     ``monitor`` provides ``emit(event, now, **data)``, ``replan`` (bool), ``replan_delay`` (sim s)
     and a logger.  ``progress_period``: wall s between the monitor's own progress reports, sent on its
-    tick; 0 (a lockstep clock) reports also as soon as a robot's progress or visit moves what it holds, so
-    the clock does not wait for the monitor's next tick to step."""
+    tick; 0 (a lockstep clock at full speed) reports also as soon as a robot's progress or visit moves what it
+    holds, so the clock does not wait for the monitor's next tick to step."""
 
     def __init__(self, monitor: Node, *, lease: float, stuck_timeout: float, join_timeout: float,
                  timeout: float, window: float, expected_lag: float = 0.0, progress_period: float = 0.05) -> None:
