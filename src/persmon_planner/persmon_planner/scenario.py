@@ -144,6 +144,7 @@ def patrol_nodes(
     # test's plain run 27.5 -> 10.4 wall s; the ir-sim hcr demo 61.8 -> 12.0, its world on its own timer)
     robot_base_step = base and pace == "lockstep" and kind in ("walks", "reactive")
     base_step = robot_base_step and not irsim
+    eager_monitor = pace == "lockstep" and speed == 0
     extra = []
     if estimate:
         extra.append(NodeSpec("persmon_planner", "estimator", "persmon-estimator", "persmon_estimator",
@@ -173,13 +174,14 @@ def patrol_nodes(
                  {"report_period": float(report_period), "output_dir": output_dir, "event_rate": float(event_rate),
                   "stop_at": float(stop_at),
                   "expected_lag": 2 * float(window) if pace == "lockstep" else 0.0,
-                  # a lockstep clock at full speed steps as soon as the monitor's progress (sent as soon as it
-                  # moves) and the robots' allow: the monitor's timer only checks and reports, as on a free clock
-                  **({"progress_period": 0.0, "tick": MONITOR_FREE_TICK} if pace == "lockstep" and speed == 0 else {}),
                   # a lockstep clock at full speed waits for the monitor: files less often
                   "write_period": 5.0 if pace == "lockstep" else 1.0,
-                  # a free clock does not wait for the monitor's progress: it steps 10 times a wall s, not 50
-                  **({"tick": MONITOR_FREE_TICK} if pace != "lockstep" else {}), **(monitor_params or {})}),
+                  # a free clock does not wait for the monitor's progress, and a lockstep clock at full speed
+                  # steps as soon as the monitor's progress (sent as soon as it moves) and the robots' allow: the
+                  # monitor steps 10 times a wall s, not 50 (a lockstep clock at a capped speed steps on its
+                  # timer, and waits for the progress the monitor reports on its own)
+                  **({"tick": MONITOR_FREE_TICK} if pace != "lockstep" or eager_monitor else {}),
+                  **({"progress_period": 0.0} if eager_monitor else {}), **(monitor_params or {})}),
         NodeSpec("persmon_planner", "world", "persmon-world", "persmon_world",
                  {"event_rate": float(event_rate), **(world_params or {})}),
     ]
